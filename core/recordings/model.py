@@ -1,0 +1,199 @@
+"""The data model of SPEC §2: events, recordings, datasets, and the one loader error."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class RecordingError(ValueError):
+    """Malformed recording input. The message names the file and the row, column or field.
+
+    The location is also kept in attributes so that callers (the HTTP layer, tests) can
+    report it structurally: ``file``, ``row`` (1-based data row, header excluded),
+    ``column`` (channel or column name) and ``field`` (a labels.json path such as
+    ``[3].events[0].index``).
+    """
+
+    def __init__(
+        self,
+        problem: str,
+        *,
+        file: str | None = None,
+        row: int | None = None,
+        column: str | None = None,
+        field: str | None = None,
+    ) -> None:
+        self.problem = problem
+        self.file = file
+        self.row = row
+        self.column = column
+        self.field = field
+        super().__init__(self._compose())
+
+    def _compose(self) -> str:
+        where = []
+        if self.file is not None:
+            where.append(self.file)
+        if self.field is not None:
+            where.append(f"field {self.field}")
+        if self.row is not None:
+            where.append(f"row {self.row}")
+        if self.column is not None:
+            where.append(f"column {self.column!r}")
+        return f"{', '.join(where)}: {self.problem}" if where else self.problem
+
+    def located(self, **where: str | int | None) -> RecordingError:
+        """The same problem with missing location parts filled in (existing ones kept)."""
+        merged = {
+            key: getattr(self, key) if getattr(self, key) is not None else where.get(key)
+            for key in ("file", "row", "column", "field")
+        }
+        return RecordingError(self.problem, **merged)
+
+
+@dataclass(frozen=True)
+class Event:
+    """A labelled transient at a sample index (SPEC §2)."""
+
+    label: str
+    index: int
+
+
+@dataclass(frozen=True, eq=False)
+class Recording:
+    """A T×C array at a uniform rate with channel names, a group and events (SPEC §2).
+
+    ``data`` is stored as a read-only, C-contiguous float64 array. Construction validates
+    the invariants every later stage relies on and raises :class:`RecordingError`.
+    """
+
+    name: str
+    data: np.ndarray
+    channels: tuple[str, ...]
+    sample_rate_hz: float
+    group: str
+    events: tuple[Event, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        data = np.ascontiguousarray(self.data, dtype=np.float64)
+        if data.ndim != 2:
+            raise RecordingError(f"data must be T×C, got shape {data.shape}", file=self.name)
+        if data.shape[0] == 0 or data.shape[1] == 0:
+            raise RecordingError("recording is empty", file=self.name)
+        channels = tuple(str(c) for c in self.channels)
+        if len(channels) != data.shape[1]:
+            raise RecordingError(
+                f"{len(channels)} channel names for {data.shape[1]} columns", file=self.name
+            )
+        _check_unique_channels(channels, self.name)
+        bad = ~np.isfinite(data)
+        if bad.any():
+            row, col = np.argwhere(bad)[0]
+            raise RecordingError(
+                f"non-finite value {data[row, col]}",
+                file=self.name,
+                row=int(row) + 1,
+                column=channels[col],
+            )
+        rate = float(self.sample_rate_hz)
+        if not np.isfinite(rate) or rate <= 0:
+            raise RecordingError(f"sample rate must be positive, got {self.sample_rate_hz}",
+                                 file=self.name, field="sample_rate_hz")
+        events = tuple(self.events)
+        for k, event in enumerate(events):
+            if not 0 <= event.index < data.shape[0]:
+                raise RecordingError(
+                    f"event index {event.index} out of range 0..{data.shape[0] - 1}",
+                    file=self.name,
+                    field=f"events[{k}].index",
+                )
+        data.setflags(write=False)
+        object.__setattr__(self, "data", data)
+        object.__setattr__(self, "channels", channels)
+        object.__setattr__(self, "sample_rate_hz", rate)
+        object.__setattr__(self, "group", str(self.group))
+        object.__setattr__(self, "events", tuple(sorted(events, key=lambda e: (e.index, e.label))))
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.data.shape[0])
+
+    @property
+    def n_channels(self) -> int:
+        return int(self.data.shape[1])
+
+    @property
+    def labels(self) -> frozenset[str]:
+        return frozenset(e.label for e in self.events)
+
+    def event_indices(self, label: str) -> np.ndarray:
+        """Sorted sample indices of the events of ``label`` (int64)."""
+        return np.array([e.index for e in self.events if e.label == label], dtype=np.int64)
+
+
+def _check_unique_channels(channels: Sequence[str], file: str | None) -> None:
+    seen: set[str] = set()
+    for name in channels:
+        if name in seen:
+            raise RecordingError(f"duplicate channel name {name!r}", file=file, column=name)
+        seen.add(name)
+
+
+@dataclass(frozen=True, eq=False)
+class Dataset:
+    """A named set of recordings that share channels and sample rate (SPEC §2)."""
+
+    recordings: tuple[Recording, ...]
+    name: str = "dataset"
+
+    def __post_init__(self) -> None:
+        recordings = tuple(self.recordings)
+        if not recordings:
+            raise RecordingError("dataset holds no recordings")
+        first = recordings[0]
+        for rec in recordings[1:]:
+            if rec.channels != first.channels:
+                raise RecordingError(
+                    f"channels {list(rec.channels)} differ from the dataset's "
+                    f"{list(first.channels)}",
+                    file=rec.name,
+                )
+            if rec.sample_rate_hz != first.sample_rate_hz:
+                raise RecordingError(
+                    f"sample rate {rec.sample_rate_hz} Hz differs from the dataset's "
+                    f"{first.sample_rate_hz} Hz",
+                    file=rec.name,
+                    field="sample_rate_hz",
+                )
+        object.__setattr__(self, "recordings", recordings)
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        return self.recordings[0].channels
+
+    @property
+    def sample_rate_hz(self) -> float:
+        return self.recordings[0].sample_rate_hz
+
+    @property
+    def groups(self) -> tuple[str, ...]:
+        """The distinct groups, sorted."""
+        return tuple(sorted({r.group for r in self.recordings}))
+
+    @property
+    def labels(self) -> frozenset[str]:
+        return frozenset().union(*(r.labels for r in self.recordings))
+
+    def __len__(self) -> int:
+        return len(self.recordings)
+
+    def __iter__(self):
+        return iter(self.recordings)
+
+    def select(self, names: Iterable[str]) -> Dataset:
+        """The sub-dataset of the recordings named ``names`` (in this dataset's order)."""
+        wanted = set(names)
+        return Dataset(tuple(r for r in self.recordings if r.name in wanted), self.name)
