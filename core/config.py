@@ -1,0 +1,114 @@
+"""Settings of training and evaluation (SPEC §3), with the papers' defaults, JSON-able."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+from .recordings import Dataset
+
+REPLAY_MODES = ("first", "continuous")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Every knob of training and evaluation; defaults as in SPEC §3 and S.
+
+    ``offset`` and ``replay`` may be ``"auto"``: :meth:`resolve` turns them into
+    ``baseline``/``first`` when every recording holds exactly one event of the label (one
+    guarded motion each) and into ``window``/``continuous`` otherwise (long logs).
+    ``max_delay`` (samples) widens a stream-replay hit interval after the event;
+    ``refractory`` (samples, continuous replay) defaults to the window length;
+    ``threshold_horizon_s`` bounds how late the threshold baseline may fire after an event.
+    """
+
+    cost_fp: float = 1.0
+    cost_fn: float = 1.0
+    label_tolerance: int = 2
+    background_per_recording: int = 20
+    mining_iterations: int = 10
+    seeds: int = 10
+    validation_fraction: float = 0.5
+    offset: str = "auto"
+    baseline_samples: int = 25
+    replay: str = "auto"
+    max_delay: int = 25
+    refractory: int | None = None
+    threshold_horizon_s: float = 1.0
+    decision_threshold: float = 0.0
+
+    def __post_init__(self) -> None:
+        checks = [
+            (self.cost_fp > 0 and self.cost_fn > 0, "cost_fp and cost_fn must be > 0"),
+            (self.label_tolerance >= 0, "label_tolerance must be ≥ 0"),
+            (self.background_per_recording >= 1, "background_per_recording must be ≥ 1"),
+            (self.mining_iterations >= 1, "mining_iterations must be ≥ 1"),
+            (self.seeds >= 1, "seeds must be ≥ 1"),
+            (0 < self.validation_fraction < 1, "validation_fraction must be in (0, 1)"),
+            (self.offset in ("auto", "baseline", "window"), "offset must be auto|baseline|window"),
+            (self.baseline_samples >= 1, "baseline_samples must be ≥ 1"),
+            (self.replay in ("auto", *REPLAY_MODES), "replay must be auto|first|continuous"),
+            (self.max_delay >= 0, "max_delay must be ≥ 0"),
+            (self.refractory is None or self.refractory >= 1, "refractory must be ≥ 1"),
+            (self.threshold_horizon_s > 0, "threshold_horizon_s must be > 0"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise ValueError(message)
+
+    def resolve(self, dataset: Dataset, label: str) -> Settings:
+        """Settings with ``auto`` modes decided from the dataset (SPEC §3 defaults)."""
+        single = all(len(r.event_indices(label)) == 1 for r in dataset.recordings)
+        return replace(
+            self,
+            offset=("baseline" if single else "window") if self.offset == "auto" else self.offset,
+            replay=("first" if single else "continuous") if self.replay == "auto" else self.replay,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Settings:
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown settings: {', '.join(sorted(unknown))}")
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """One detector configuration: classifier kind and parameters, channels, npre, npost."""
+
+    kind: str
+    channels: tuple[str, ...]
+    npre: int
+    npost: int
+    params: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.npre < 0 or self.npost < 0:
+            raise ValueError("npre and npost must be ≥ 0")
+        if not self.channels:
+            raise ValueError("a detector needs at least one channel")
+        if len(set(self.channels)) != len(self.channels):
+            raise ValueError("channels must be distinct")
+        object.__setattr__(self, "channels", tuple(self.channels))
+
+    def channel_indices(self, dataset_channels: tuple[str, ...]) -> tuple[int, ...]:
+        missing = [c for c in self.channels if c not in dataset_channels]
+        if missing:
+            raise ValueError(
+                f"unknown channels {missing}; the dataset has {list(dataset_channels)}"
+            )
+        return tuple(dataset_channels.index(c) for c in self.channels)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "kind": self.kind,
+            "channels": list(self.channels),
+            "npre": self.npre,
+            "npost": self.npost,
+            "params": dict(self.params),
+        }

@@ -1,0 +1,191 @@
+"""Fit and evaluate one detector configuration end to end (SPEC §3).
+
+Split by group, fit the preprocessing on the training recordings, train with hard-negative
+mining, wrap the model in the runtime :class:`~core.runtime.Detector`, and evaluate it on
+the validation recordings: window metrics, stream replay and the threshold baseline. The
+result's :meth:`FitResult.selected` has the shape of SPEC §5's ``selected``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from sklearn.base import BaseEstimator
+
+from .classifiers import make_classifier
+from .config import DetectorConfig, Settings
+from .evaluation import (
+    ReplayOutcome,
+    ThresholdBaseline,
+    fit_threshold_baseline,
+    horizon_samples,
+    saved_ms,
+    stream_replay,
+    summarise_replay,
+    threshold_replay,
+    window_metrics,
+)
+from .preprocessing import fit_preprocessing
+from .recordings import Dataset
+from .runtime import Detector
+from .seeding import derive_seed
+from .training import MiningTrace, PreparedRecordings, split_by_group, train_with_mining
+from .windows import WindowSet
+
+
+def build_classifier(config: DetectorConfig, settings: Settings) -> BaseEstimator:
+    """The unfitted estimator of a configuration, with the costs c_i of S."""
+    params = dict(config.params)
+    if config.kind == "rnn":
+        params.setdefault("n_channels", len(config.channels))
+    return make_classifier(
+        config.kind, cost_fp=settings.cost_fp, cost_fn=settings.cost_fn, **params
+    )
+
+
+@dataclass(eq=False)
+class FitResult:
+    """A trained detector with its evaluation on the validation recordings."""
+
+    config: DetectorConfig
+    settings: Settings
+    detector: Detector
+    estimator: BaseEstimator
+    trace: MiningTrace
+    train_names: tuple[str, ...]
+    validation_names: tuple[str, ...]
+    validation_windows: WindowSet
+    window: dict
+    replay: list[ReplayOutcome]
+    baseline: ThresholdBaseline | None
+    baseline_replay: list[ReplayOutcome]
+
+    def stream(self) -> dict:
+        return summarise_replay(self.replay, self.detector.sample_rate_hz)
+
+    def threshold_baseline(self) -> dict | None:
+        if self.baseline is None:
+            return None
+        rate = self.detector.sample_rate_hz
+        summary = summarise_replay(self.baseline_replay, rate)
+        saved = saved_ms(self.replay, self.baseline_replay, rate)
+        return {
+            **self.baseline.to_dict(),
+            "hits": summary["hits"],
+            "false_alarms": summary["false_alarms"],
+            "misses": summary["misses"],
+            "delay_ms_median": summary["delay_ms_median"],
+            "saved_ms_median": float(np.median(saved)) if saved else None,
+        }
+
+    def test_windows(self, count: int = 8) -> np.ndarray:
+        """A few preprocessed validation windows, half of them positive, for the bundle's
+        test vectors (the runtime must reproduce their scores)."""
+        y = self.validation_windows.y
+        positives = np.flatnonzero(y > 0)[: count // 2]
+        background = np.flatnonzero(y < 0)[: count - positives.size]
+        return self.validation_windows.X[np.sort(np.concatenate([positives, background]))]
+
+    def selected(self, initial: str | None = None) -> dict[str, Any]:
+        """SPEC §5 ``selected``: configuration, validation metrics, threshold baseline."""
+        window = {k: self.window[k] for k in ("fp", "fn", "cost", "precision", "recall", "f1")}
+        return {
+            **self.config.to_dict(),
+            "initial": initial,
+            "validation": {"window": window, "stream": self.stream()},
+            "threshold_baseline": self.threshold_baseline(),
+        }
+
+
+def fit_detector(
+    dataset: Dataset,
+    label: str,
+    config: DetectorConfig,
+    settings: Settings | None = None,
+    *,
+    seed: int = 0,
+) -> FitResult:
+    """Train ``config`` on the training groups and evaluate it on the validation groups."""
+    if label not in dataset.labels:
+        raise ValueError(f"no event labelled {label!r}; labels: {sorted(dataset.labels)}")
+    settings = (settings or Settings()).resolve(dataset, label)
+    channels = config.channel_indices(dataset.channels)
+    train, validation = split_by_group(dataset, settings.validation_fraction, seed)
+    preprocessing = fit_preprocessing(
+        [r.data for r in train], settings.offset, settings.baseline_samples
+    )
+    train_windows = PreparedRecordings.build(train.recordings, label, preprocessing).window_set(
+        channels, config.npre, config.npost, settings.label_tolerance
+    )
+    validation_windows = PreparedRecordings.build(
+        validation.recordings, label, preprocessing
+    ).window_set(channels, config.npre, config.npost, settings.label_tolerance)
+    model, trace = train_with_mining(
+        build_classifier(config, settings),
+        train_windows,
+        seed=derive_seed(seed, "final", config.kind),
+        background_per_recording=settings.background_per_recording,
+        mining_iterations=settings.mining_iterations,
+        decision_threshold=settings.decision_threshold,
+    )
+    detector = Detector(
+        kind=model.kind,
+        params=model.export_params(),
+        dataset_channels=dataset.channels,
+        channel_indices=channels,
+        npre=config.npre,
+        npost=config.npost,
+        preprocessing=preprocessing,
+        sample_rate_hz=dataset.sample_rate_hz,
+        threshold=settings.decision_threshold,
+    )
+    window = window_metrics(
+        validation_windows.y,
+        detector.score_windows(validation_windows.X),
+        cost_fp=settings.cost_fp,
+        cost_fn=settings.cost_fn,
+        threshold=detector.threshold,
+    )
+    replay_args = {"mode": settings.replay, "tolerance": settings.label_tolerance}
+    replay = stream_replay(
+        detector,
+        validation.recordings,
+        label,
+        max_delay=settings.max_delay,
+        refractory=settings.refractory,
+        **replay_args,
+    )
+    baseline = fit_threshold_baseline(
+        train.recordings,
+        label,
+        baseline_samples=settings.baseline_samples,
+        horizon_s=settings.threshold_horizon_s,
+        **replay_args,
+    )
+    baseline_replay = (
+        threshold_replay(
+            baseline,
+            validation.recordings,
+            label,
+            horizon=horizon_samples(settings.threshold_horizon_s, dataset.sample_rate_hz),
+            **replay_args,
+        )
+        if baseline is not None
+        else []
+    )
+    return FitResult(
+        config=config,
+        settings=settings,
+        detector=detector,
+        estimator=model,
+        trace=trace,
+        train_names=tuple(r.name for r in train),
+        validation_names=tuple(r.name for r in validation),
+        validation_windows=validation_windows,
+        window=window,
+        replay=replay,
+        baseline=baseline,
+        baseline_replay=baseline_replay,
+    )
