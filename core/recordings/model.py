@@ -45,6 +45,10 @@ class RecordingError(ValueError):
             where.append(f"column {self.column!r}")
         return f"{', '.join(where)}: {self.problem}" if where else self.problem
 
+    def __reduce__(self):
+        # Keep the location across pickling (worker processes, Celery results).
+        return (_rebuild_error, (self.problem, self.file, self.row, self.column, self.field))
+
     def located(self, **where: str | int | None) -> RecordingError:
         """The same problem with missing location parts filled in (existing ones kept)."""
         merged = {
@@ -52,6 +56,10 @@ class RecordingError(ValueError):
             for key in ("file", "row", "column", "field")
         }
         return RecordingError(self.problem, **merged)
+
+
+def _rebuild_error(problem, file, row, column, field) -> RecordingError:
+    return RecordingError(problem, file=file, row=row, column=column, field=field)
 
 
 @dataclass(frozen=True)
@@ -79,6 +87,8 @@ class Recording:
 
     def __post_init__(self) -> None:
         data = np.ascontiguousarray(self.data, dtype=np.float64)
+        if data is self.data:
+            data = data.view()  # make a read-only view, not the caller's array read-only
         if data.ndim != 2:
             raise RecordingError(f"data must be T×C, got shape {data.shape}", file=self.name)
         if data.shape[0] == 0 or data.shape[1] == 0:
@@ -104,6 +114,11 @@ class Recording:
                                  file=self.name, field="sample_rate_hz")
         events = tuple(self.events)
         for k, event in enumerate(events):
+            if not isinstance(event, Event) or isinstance(event.index, bool) or not isinstance(
+                event.index, int | np.integer
+            ):
+                raise RecordingError(f"event {event!r} is not an Event with an integer index",
+                                     file=self.name, field=f"events[{k}]")
             if not 0 <= event.index < data.shape[0]:
                 raise RecordingError(
                     f"event index {event.index} out of range 0..{data.shape[0] - 1}",
@@ -115,6 +130,7 @@ class Recording:
         object.__setattr__(self, "channels", channels)
         object.__setattr__(self, "sample_rate_hz", rate)
         object.__setattr__(self, "group", str(self.group))
+        events = (Event(e.label, int(e.index)) for e in events)
         object.__setattr__(self, "events", tuple(sorted(events, key=lambda e: (e.index, e.label))))
 
     @property

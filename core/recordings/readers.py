@@ -1,0 +1,574 @@
+"""Readers for the recording tables of SPEC §2: CSV and NPZ.
+
+Every reader returns a :class:`Table` (samples, channel names, sample rate, time of the
+first sample) or raises :class:`~core.recordings.model.RecordingError` naming the file and
+the row, column or field of the first problem. No other exception escapes for bad
+*content* (bad arguments from the caller, e.g. a text-mode file object, are a TypeError).
+
+Conventions
+-----------
+- ``row`` is the 1-based data row: the header is not counted, so data row ``r`` is line
+  ``r + 1`` of the file. For NPZ, ``row`` is the 1-based sample number.
+- Blank lines are refused except at the end of the file (trailing whitespace is ignored).
+- Cells may carry spaces or tabs around the number and may be quoted; ``nan``/``inf`` are
+  parsed and then refused as non-finite.
+- Header names are stripped of surrounding whitespace. ``t`` (seconds) and ``timestamp``
+  (milliseconds) are time columns, not channels; at most one of them may be present.
+- Sample rate: the time column must be strictly increasing and uniform: every period
+  within :data:`RATE_TOLERANCE` (1 %) of the median period. Its rate is the mean rate
+  ``(T-1)/(t_last-t_first)``, rounded to 12 significant digits so that recordings of one
+  nominal rate get the identical float. A caller's ``sample_rate_hz`` must agree with the
+  time column within the same tolerance and then wins (it is the declared, exact value).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import re
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+
+from .model import RecordingError, _check_unique_channels
+
+#: Time columns of the CSV format and the factor from their unit to seconds.
+TIME_COLUMNS: dict[str, float] = {"t": 1.0, "timestamp": 1e-3}
+#: Relative tolerance of the uniform-rate check and of the rate agreement check.
+RATE_TOLERANCE = 0.01
+#: Largest uncompressed NPZ member read (guards against zip bombs).
+MAX_NPZ_MEMBER_BYTES = 4 << 30
+#: The suffixes :func:`read_table` understands.
+SUFFIXES = (".csv", ".npz")
+
+Source = str | os.PathLike | bytes | bytearray | memoryview | IO[bytes]
+
+# What pyarrow's float64 conversion accepts (checked against pyarrow 26): ASCII decimal
+# with optional sign, fraction and exponent, inf/infinity/nan in any case (nan with an
+# optional payload), surrounded by spaces or tabs.
+_NUMBER = re.compile(
+    r"[ \t]*[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|inf|infinity"
+    r"|nan(?:\([0-9A-Za-z_]*\))?)[ \t]*",
+    re.IGNORECASE | re.ASCII,
+)
+_WHITESPACE = b" \t\r\n"
+# A finite-looking, unquoted cell; a line of such cells needs no csv parsing in the slow
+# pass, only a finiteness check when it could overflow (exponent or very long digits).
+_PLAIN_CELL = r"[ \t]*[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?[ \t]*"
+_RISKY = re.compile(r"[eE]|[0-9]{300}")
+
+
+@dataclass(frozen=True, eq=False)
+class Table:
+    """Samples read from one file, before they become a :class:`Recording`.
+
+    ``data`` is float64 T×C (read-only), ``channels`` its C names, ``sample_rate_hz`` the
+    uniform rate and ``t0`` the time of the first sample in seconds (0 without a time
+    column). Sample ``k`` is at time ``t0 + k / sample_rate_hz``.
+    """
+
+    data: np.ndarray
+    channels: tuple[str, ...]
+    sample_rate_hz: float
+    t0: float = 0.0
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.data.shape[0])
+
+
+# --------------------------------------------------------------------------- dispatch
+
+
+def read_table(source: Source, *, file: str, sample_rate_hz: float | None = None) -> Table:
+    """Read ``source`` as the format named by the suffix of ``file`` (.csv or .npz)."""
+    suffix = Path(str(file)).suffix.lower()
+    if suffix == ".csv":
+        return read_csv(source, file=file, sample_rate_hz=sample_rate_hz)
+    if suffix == ".npz":
+        return read_npz(source, file=file, sample_rate_hz=sample_rate_hz)
+    raise RecordingError(
+        f"unsupported file type {suffix or '(no suffix)'!r}; expected one of {', '.join(SUFFIXES)}",
+        file=file,
+    )
+
+
+# --------------------------------------------------------------------------- CSV
+
+
+def read_csv(source: Source, *, file: str, sample_rate_hz: float | None = None) -> Table:
+    """Read a CSV recording: a header row, then one row of numbers per sample.
+
+    ``source`` is a path, bytes or a binary file object. The fast path parses with
+    pyarrow (multi-threaded, every column float64); when pyarrow refuses the file, a
+    slow precise pass with the ``csv`` module finds the first bad row and column.
+    """
+    rate = check_sample_rate(sample_rate_hz, file=file)
+    buf = _read_source(source, file)
+    view = memoryview(buf)
+    end = _content_end(view)
+    if end == 0:
+        raise RecordingError("file is empty", file=file)
+    header_end, body_start = _header_span(view, end)
+    names = _parse_header(bytes(view[:header_end]), file)
+    time_col, channel_cols = _split_columns(names, file)
+    if body_start >= end:
+        raise RecordingError("no data rows: the file holds only the header", file=file)
+
+    keys = [f"c{k}" for k in range(len(names))]
+    try:
+        if bytes(view[body_start : body_start + 3]) == b"\xef\xbb\xbf":
+            raise ValueError("byte order mark inside the file")  # pyarrow would skip it
+        table = pacsv.read_csv(
+            pa.BufferReader(buf.slice(body_start, end - body_start)),
+            read_options=pacsv.ReadOptions(column_names=keys, use_threads=True),
+            parse_options=pacsv.ParseOptions(ignore_empty_lines=False),
+            convert_options=pacsv.ConvertOptions(
+                column_types=dict.fromkeys(keys, pa.float64()),
+                null_values=[],
+                strings_can_be_null=False,
+                quoted_strings_can_be_null=False,
+            ),
+        )
+    except Exception as exc:  # any pyarrow failure: locate it precisely
+        raise _locate_csv_problem(view, body_start, end, names, file, exc) from None
+
+    n = table.num_rows
+    data = np.empty((n, len(channel_cols)), dtype=np.float64)
+    for j, col in enumerate(channel_cols):
+        _fill(data[:, j], table.column(col))
+    t = None
+    if time_col is not None:
+        t = np.empty(n, dtype=np.float64)
+        _fill(t, table.column(time_col))
+    del table
+
+    _check_finite(data, [names[c] for c in channel_cols], t, time_col, names, file)
+    channels = tuple(names[c] for c in channel_cols)
+    if t is None:
+        if rate is None:
+            raise RecordingError(
+                "no time column ('t' or 'timestamp') and no sample_rate_hz given",
+                file=file,
+                field="sample_rate_hz",
+            )
+        return _table(data, channels, rate, 0.0)
+    time_name = names[time_col]
+    rate, t0 = time_base(
+        t, scale=TIME_COLUMNS[time_name], sample_rate_hz=rate, file=file, column=time_name
+    )
+    return _table(data, channels, rate, t0)
+
+
+def _read_source(source: Source, file: str) -> pa.Buffer:
+    if isinstance(source, bytes | bytearray | memoryview):
+        return pa.py_buffer(source)
+    if isinstance(source, str | os.PathLike):
+        try:
+            with pa.OSFile(os.fspath(source), "r") as f:
+                return f.read_buffer()
+        except (OSError, pa.ArrowException) as exc:
+            raise RecordingError(f"cannot be read: {exc}", file=file) from None
+    read = getattr(source, "read", None)
+    if read is None:
+        raise TypeError(f"source must be a path, bytes or a binary file object, not {source!r}")
+    content = read()
+    if not isinstance(content, bytes | bytearray | memoryview):
+        raise TypeError("source must be opened in binary mode")
+    return pa.py_buffer(content)
+
+
+def _content_end(view: memoryview) -> int:
+    """Length of ``view`` without trailing whitespace (scanned from the end, chunk-wise)."""
+    end = len(view)
+    while end > 0:
+        start = max(0, end - 4096)
+        chunk = bytes(view[start:end]).rstrip(_WHITESPACE)
+        if chunk:
+            return start + len(chunk)
+        end = start
+    return 0
+
+
+def _header_span(view: memoryview, end: int) -> tuple[int, int]:
+    """(end of the header line, start of the body); the header is the first physical line."""
+    pos = 0
+    while pos < end:
+        chunk = bytes(view[pos : min(end, pos + 65536)])
+        m = re.search(rb"[\r\n]", chunk)
+        if m:
+            header_end = pos + m.start()
+            nxt = header_end + 1
+            if view[header_end] == 0x0D and nxt < end and view[nxt] == 0x0A:
+                nxt += 1
+            return header_end, nxt
+        pos += len(chunk)
+    return end, end
+
+
+def _parse_header(raw: bytes, file: str) -> list[str]:
+    if raw.startswith(b"\xef\xbb\xbf"):
+        raw = raw[3:]
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise RecordingError(
+            f"header is not UTF-8 text (bad byte at offset {exc.start})", file=file
+        ) from None
+    try:
+        rows = list(csv.reader([text], strict=True))
+    except csv.Error as exc:
+        raise RecordingError(f"header row cannot be parsed: {exc}", file=file) from None
+    if not rows or not rows[0]:
+        raise RecordingError("header row is empty", file=file)
+    names = [name.strip() for name in rows[0]]
+    for k, name in enumerate(names):
+        if not name:
+            raise RecordingError(f"header column {k + 1} has a blank name", file=file,
+                                 column=f"#{k + 1}")
+    if all(_NUMBER.fullmatch(name) for name in names):
+        raise RecordingError(
+            "the first row is numeric: a header row with column names is required", file=file
+        )
+    _check_unique_channels(names, file)
+    return names
+
+
+def _split_columns(names: list[str], file: str) -> tuple[int | None, list[int]]:
+    time_cols = [k for k, name in enumerate(names) if name in TIME_COLUMNS]
+    if len(time_cols) > 1:
+        raise RecordingError(
+            "both 't' and 'timestamp' present: give one time column",
+            file=file,
+            column=names[time_cols[1]],
+        )
+    channel_cols = [k for k, name in enumerate(names) if name not in TIME_COLUMNS]
+    if not channel_cols:
+        raise RecordingError("no channel columns (only a time column)", file=file)
+    return (time_cols[0] if time_cols else None), channel_cols
+
+
+def _fill(out: np.ndarray, column: pa.ChunkedArray) -> None:
+    pos = 0
+    for chunk in column.chunks:
+        values = chunk.to_numpy(zero_copy_only=False)
+        out[pos : pos + len(values)] = values
+        pos += len(values)
+
+
+def _locate_csv_problem(
+    view: memoryview, body_start: int, end: int, names: list[str], file: str, exc: Exception
+) -> RecordingError:
+    """The slow precise pass: the first problem of the body, with its row and column.
+
+    Reads physical lines (so data row ``r`` is line ``r + 1``); undecodable bytes are kept
+    as U+DC80..U+DCFF (surrogateescape) so that the first problem in file order is
+    reported, whatever its kind. Plain rows are recognised by one regex per line.
+    """
+    ncols = len(names)
+    plain = re.compile(rf"{_PLAIN_CELL}(?:,{_PLAIN_CELL}){{{ncols - 1}}}", re.ASCII)
+    lines = io.TextIOWrapper(
+        io.BytesIO(bytes(view[body_start:end])),
+        encoding="utf-8",
+        errors="surrogateescape",
+        newline="",
+    )
+    for row, line in enumerate(lines, start=1):
+        line = line.rstrip("\r\n")
+        if plain.fullmatch(line) and (
+            not _RISKY.search(line) or all(map(math.isfinite, map(float, line.split(","))))
+        ):
+            continue
+        problem = _row_problem(line, row, names, file)
+        if problem is not None:
+            return problem
+    return RecordingError(f"cannot be parsed as CSV: {_shorten(str(exc), 200)}", file=file)
+
+
+def _row_problem(line: str, row: int, names: list[str], file: str) -> RecordingError | None:
+    if not line:
+        return RecordingError("blank line", file=file, row=row)
+    try:
+        cells = next(csv.reader([line]))
+    except csv.Error as err:
+        return RecordingError(f"malformed CSV: {err}", file=file, row=row)
+    if len(cells) != len(names):
+        return RecordingError(
+            f"found {len(cells)} fields, the header has {len(names)}", file=file, row=row
+        )
+    for name, cell in zip(names, cells, strict=True):
+        if _NUMBER.fullmatch(cell) is None:
+            undecodable = [ch for ch in cell if "\udc80" <= ch <= "\udcff"]
+            if undecodable:
+                problem = f"not UTF-8 text (bad byte 0x{ord(undecodable[0]) - 0xDC00:02x})"
+            elif not cell.strip(" \t"):
+                problem = "empty cell"
+            else:
+                problem = f"not a number: {_shorten(cell)!r}"
+            return RecordingError(problem, file=file, row=row, column=name)
+        if not _finite_cell(cell):
+            return RecordingError(
+                f"non-finite value {cell.strip()!r}", file=file, row=row, column=name
+            )
+    return None
+
+
+def _finite_cell(cell: str) -> bool:
+    s = cell.strip(" \t").lower().lstrip("+-")
+    if s.startswith(("inf", "nan")):
+        return False
+    return math.isfinite(float(cell))
+
+
+def _shorten(text: str, n: int = 40) -> str:
+    return text if len(text) <= n else text[: n - 1] + "…"
+
+
+# --------------------------------------------------------------------------- NPZ
+
+
+def read_npz(source: Source, *, file: str, sample_rate_hz: float | None = None) -> Table:
+    """Read an NPZ recording: ``data`` (T×C, numeric), optional ``channels`` and ``t``.
+
+    ``channels`` is a 1-D string array of C names (default ``ch0 … ch{C-1}``), ``t`` a
+    1-D numeric array of T times in seconds. Pickles and object arrays are refused
+    (``allow_pickle=False``); other members are ignored. Errors about a member name it
+    in ``field`` (``data``, ``channels``, ``t``).
+    """
+    rate = check_sample_rate(sample_rate_hz, file=file)
+    if isinstance(source, bytes | bytearray | memoryview):
+        source = io.BytesIO(bytes(source))
+    elif not isinstance(source, str | os.PathLike) and not hasattr(source, "read"):
+        raise TypeError(f"source must be a path, bytes or a binary file object, not {source!r}")
+    magic = _magic(source)
+    if magic is not None and not magic.startswith(b"PK"):
+        if magic.startswith(b"\x80") or magic.startswith(b"\x93NUMPY"):
+            problem = "a pickle or a single .npy array, not an NPZ archive; use numpy.savez"
+        else:
+            problem = "not an NPZ archive (no zip signature); use numpy.savez"
+        raise RecordingError(problem, file=file)
+    try:
+        archive = np.load(source, allow_pickle=False)
+    except Exception as exc:
+        raise RecordingError(f"not a readable NPZ archive: {_shorten(str(exc), 200)}",
+                             file=file) from None
+    if not isinstance(archive, np.lib.npyio.NpzFile):
+        raise RecordingError("not an NPZ archive (a single .npy array?); use numpy.savez",
+                             file=file)
+    with archive:
+        members = set(archive.files)
+        if "data" not in members:
+            raise RecordingError("the archive has no 'data' array", file=file, field="data")
+        data = _npz_member(archive, "data", file)
+        names = _npz_member(archive, "channels", file) if "channels" in members else None
+        t = _npz_member(archive, "t", file) if "t" in members else None
+
+    _require_numeric(data, "data", file)
+    if data.ndim != 2:
+        raise RecordingError(f"data must be 2-D T×C, got shape {data.shape}", file=file,
+                             field="data")
+    if data.shape[0] == 0:
+        raise RecordingError("data holds no samples", file=file, field="data")
+    if data.shape[1] == 0:
+        raise RecordingError("data holds no channels", file=file, field="data")
+    data = np.ascontiguousarray(data, dtype=np.float64)
+    n, c = data.shape
+
+    if names is None:
+        channels = tuple(f"ch{k}" for k in range(c))
+    else:
+        channels = _npz_channels(names, c, file)
+    if t is not None:
+        if t.ndim != 1 or t.shape[0] != n:
+            raise RecordingError(f"t must be 1-D with {n} times, got shape {t.shape}",
+                                 file=file, field="t")
+        _require_numeric(t, "t", file)
+        t = t.astype(np.float64)
+    _check_finite(data, list(channels), t, None, None, file)
+    if t is None:
+        if rate is None:
+            raise RecordingError("no 't' array and no sample_rate_hz given", file=file,
+                                 field="sample_rate_hz")
+        return _table(data, channels, rate, 0.0)
+    rate, t0 = time_base(t, scale=1.0, sample_rate_hz=rate, file=file, field="t")
+    return _table(data, channels, rate, t0)
+
+
+def _magic(source: Any) -> bytes | None:
+    """The first bytes of ``source`` (restoring a file object's position), None if unknown."""
+    try:
+        if isinstance(source, str | os.PathLike):
+            with open(source, "rb") as f:
+                return f.read(8)
+        position = source.tell()
+        head = source.read(8)
+        source.seek(position)
+        return head if isinstance(head, bytes) else None
+    except (OSError, AttributeError, ValueError):
+        return None
+
+
+def _npz_member(archive: Any, key: str, file: str) -> np.ndarray:
+    try:
+        member = f"{key}.npy" if f"{key}.npy" in archive.zip.namelist() else key
+        info = archive.zip.getinfo(member)
+        if info.file_size > MAX_NPZ_MEMBER_BYTES:
+            raise RecordingError(
+                f"{member} is {info.file_size} bytes uncompressed, above the limit of "
+                f"{MAX_NPZ_MEMBER_BYTES}", file=file, field=key,
+            )
+        value = archive[key]
+    except RecordingError:
+        raise
+    except (KeyError, zipfile.BadZipFile) as exc:
+        raise RecordingError(f"{key!r} cannot be read: {exc}", file=file, field=key) from None
+    except Exception as exc:  # ValueError for object arrays, zlib/EOF errors, MemoryError
+        raise RecordingError(f"{key!r} cannot be read: {_shorten(str(exc), 200)}", file=file,
+                             field=key) from None
+    if not isinstance(value, np.ndarray):
+        raise RecordingError(f"{key!r} is not a .npy array", file=file, field=key)
+    return value
+
+
+def _require_numeric(array: np.ndarray, key: str, file: str) -> None:
+    if array.dtype.kind not in "iuf":
+        raise RecordingError(f"{key} must be numeric (int or float), got dtype {array.dtype}",
+                             file=file, field=key)
+
+
+def _npz_channels(names: np.ndarray, c: int, file: str) -> tuple[str, ...]:
+    if names.ndim != 1 or names.shape[0] != c:
+        raise RecordingError(f"channels must be 1-D with {c} names, got shape {names.shape}",
+                             file=file, field="channels")
+    if names.dtype.kind == "U":
+        channels = [str(name) for name in names]
+    elif names.dtype.kind == "S":
+        try:
+            channels = [bytes(name).decode("utf-8") for name in names]
+        except UnicodeDecodeError:
+            raise RecordingError("channel names are not UTF-8", file=file,
+                                 field="channels") from None
+    else:
+        raise RecordingError(f"channels must be a string array, got dtype {names.dtype}",
+                             file=file, field="channels")
+    for k, name in enumerate(channels):
+        if not name.strip():
+            raise RecordingError(f"channel {k + 1} has a blank name", file=file,
+                                 field="channels", column=f"#{k + 1}")
+    _check_unique_channels(channels, file)
+    return tuple(channels)
+
+
+# --------------------------------------------------------------------------- shared
+
+
+def check_sample_rate(value: object, *, file: str | None = None,
+                      field: str = "sample_rate_hz") -> float | None:
+    """``value`` as a positive finite float (None stays None), else RecordingError."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise RecordingError(f"sample_rate_hz must be a number, got {_shorten(repr(value))}",
+                             file=file, field=field)
+    try:
+        rate = float(value)
+    except OverflowError:
+        rate = math.inf
+    if not math.isfinite(rate) or rate <= 0:
+        raise RecordingError(f"sample_rate_hz must be positive and finite, got {value!r}",
+                             file=file, field=field)
+    return rate
+
+
+def time_base(
+    t: np.ndarray,
+    *,
+    scale: float,
+    sample_rate_hz: float | None,
+    file: str,
+    column: str | None = None,
+    field: str | None = None,
+) -> tuple[float, float]:
+    """(sample rate in Hz, t0 in seconds) from a time vector in units of ``scale`` seconds.
+
+    Checks that time strictly increases and that every period lies within
+    :data:`RATE_TOLERANCE` of the median; the offending sample is reported as ``row``.
+    """
+    where = {"file": file, "column": column, "field": field}
+    n = t.shape[0]
+    t0 = float(t[0]) * scale
+    if n < 2:
+        if sample_rate_hz is None:
+            raise RecordingError("a single sample: give sample_rate_hz", file=file,
+                                 field="sample_rate_hz")
+        return sample_rate_hz, t0
+    with np.errstate(all="ignore"):
+        d = np.diff(t)
+        bad = np.flatnonzero(~(d > 0))
+        if bad.size:
+            i = int(bad[0])
+            raise RecordingError(
+                f"time does not strictly increase ({float(t[i + 1])!r} after {float(t[i])!r})",
+                row=i + 2, **where,
+            )
+        med = float(np.median(d))
+        off = np.flatnonzero(~(np.abs(d - med) <= RATE_TOLERANCE * med))
+        if off.size:
+            i = int(off[0])
+            raise RecordingError(
+                f"non-uniform sampling: period {d[i] * scale:.6g} s differs from the median "
+                f"{med * scale:.6g} s by more than {RATE_TOLERANCE:.0%}",
+                row=i + 2, **where,
+            )
+        span = float(t[-1] - t[0]) * scale
+        estimate = float(f"{(n - 1) / span:.12g}") if span > 0 else math.inf
+    if not (math.isfinite(estimate) and estimate > 0):
+        raise RecordingError(f"time column gives no usable sample rate ({estimate} Hz)", **where)
+    if sample_rate_hz is None:
+        return estimate, t0
+    if abs(estimate - sample_rate_hz) > RATE_TOLERANCE * sample_rate_hz:
+        raise RecordingError(
+            f"sample_rate_hz {sample_rate_hz:g} disagrees with the {estimate:.6g} Hz of the "
+            f"time {'column ' + repr(column) if column else 'array'}",
+            file=file, field="sample_rate_hz",
+        )
+    return sample_rate_hz, t0
+
+
+def _check_finite(
+    data: np.ndarray,
+    channels: list[str],
+    t: np.ndarray | None,
+    time_col: int | None,
+    names: list[str] | None,
+    file: str,
+) -> None:
+    """Refuse NaN/Inf; report the first in file order (row, then column)."""
+    first: tuple[int, int, str, float, bool] | None = None  # row, file column, name, value, is_t
+    if not np.isfinite(data).all():
+        r, c = (int(x) for x in np.argwhere(~np.isfinite(data))[0])
+        pos = names.index(channels[c]) if names is not None else c
+        first = (r, pos, channels[c], float(data[r, c]), False)
+    if t is not None and not np.isfinite(t).all():
+        r = int(np.flatnonzero(~np.isfinite(t))[0])
+        pos = time_col if time_col is not None else -1
+        if first is None or (r, pos) < first[:2]:
+            first = (r, pos, names[time_col] if names is not None else "t", float(t[r]), True)
+    if first is None:
+        return
+    r, _, name, value, is_t = first
+    if is_t and names is None:
+        raise RecordingError(f"non-finite time {value}", file=file, row=r + 1, field="t")
+    raise RecordingError(f"non-finite value {value}", file=file, row=r + 1, column=name)
+
+
+def _table(data: np.ndarray, channels: tuple[str, ...], rate: float, t0: float) -> Table:
+    data.setflags(write=False)
+    return Table(data=data, channels=channels, sample_rate_hz=float(rate), t0=float(t0))
