@@ -80,6 +80,15 @@ class FitResult:
             "saved_ms_median": float(np.median(saved)) if saved else None,
         }
 
+    def classifier_params(self) -> dict[str, Any]:
+        """The classifier's effective parameters (defaults included, costs excluded: they
+        are settings of the whole job)."""
+        return {
+            k: v
+            for k, v in sorted(self.estimator.get_params(deep=False).items())
+            if k not in ("cost_fp", "cost_fn") and isinstance(v, int | float | str | None)
+        }
+
     def test_windows(self, count: int = 8) -> np.ndarray:
         """A few preprocessed validation windows, half of them positive, for the bundle's
         test vectors (the runtime must reproduce their scores)."""
@@ -93,6 +102,7 @@ class FitResult:
         window = {k: self.window[k] for k in ("fp", "fn", "cost", "precision", "recall", "f1")}
         return {
             **self.config.to_dict(),
+            "params": self.classifier_params(),
             "initial": initial,
             "validation": {"window": window, "stream": self.stream()},
             "threshold_baseline": self.threshold_baseline(),

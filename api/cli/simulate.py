@@ -31,7 +31,7 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from core.recordings import write_folder
-    from core.simulate import simulate
+    from core.simulation import simulate
 
     from . import UserError
 
