@@ -14,8 +14,8 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-
 from _common import machine, median_seconds
+
 from core.preprocessing import Preprocessing
 from core.runtime import Detector
 
