@@ -13,18 +13,15 @@ LinearSVC for the primal SVM. Prints a Markdown table.
 from __future__ import annotations
 
 import argparse
-import platform
-import statistics
-import subprocess
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 from sklearn.svm import SVC, LinearSVC
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from _common import machine, median_seconds
 
 from core.classifiers import DualSVM, PrimalSVM
 
@@ -56,27 +53,6 @@ def make_windows(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     return windows.reshape(N_WINDOWS, N_CHANNELS * WINDOW), y
 
 
-def median_seconds(fit: Callable[[], object], runs: int) -> float:
-    fit()  # warm-up: imports, caches
-    times = []
-    for _ in range(runs):
-        start = time.perf_counter()
-        fit()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
-
-
-def machine() -> str:
-    try:
-        lscpu = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        model = next(line.split(":", 1)[1].strip() for line in lscpu.splitlines()
-                     if line.startswith("Model name"))
-    except (OSError, subprocess.CalledProcessError, StopIteration):
-        model = platform.processor() or "unknown CPU"
-    nproc = subprocess.run(["nproc"], capture_output=True, text=True).stdout.strip()
-    return f"{model}, nproc={nproc}"
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=7)
@@ -100,7 +76,7 @@ def main() -> None:
     }
     reference = {"Primal": "sklearn LinearSVC(C=P)",
                  "Dual": "sklearn SVC(kernel='rbf', gamma=1/l, C=P)"}
-    seconds = {name: median_seconds(fit, runs) for name, fit in models.items()}
+    seconds = {name: median_seconds(fit, runs=runs) for name, fit in models.items()}
 
     gaps = {}
     for cls, extra in ((PrimalSVM, {}), (DualSVM, {"length_scale": length_scale})):
@@ -112,7 +88,7 @@ def main() -> None:
                               same_sv, len(exact.support_))
 
     print(f"Command: `{' '.join([Path(sys.executable).name, *sys.argv])}`  ")
-    print(f"Machine: {machine()}; Python {platform.python_version()}  ")
+    print(f"Machine: {machine()}  ")
     print(f"Problem: n={X.shape[0]} windows × D={X.shape[1]} ({N_CHANNELS} channels × "
           f"{WINDOW} samples), {int(np.sum(y > 0))} positives; P={P}, l={length_scale:g}; "
           f"median of {runs} fits\n")

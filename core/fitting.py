@@ -35,11 +35,15 @@ from .training import MiningTrace, PreparedRecordings, split_by_group, train_wit
 from .windows import WindowSet
 
 
-def build_classifier(config: DetectorConfig, settings: Settings) -> BaseEstimator:
-    """The unfitted estimator of a configuration, with the costs c_i of S."""
+def build_classifier(config: DetectorConfig, settings: Settings, seed: int) -> BaseEstimator:
+    """The unfitted estimator of a configuration, with the costs c_i of S.
+
+    The RNN's weight initialisation is seeded by ``seed`` unless the configuration fixes it.
+    """
     params = dict(config.params)
     if config.kind == "rnn":
         params.setdefault("n_channels", len(config.channels))
+        params.setdefault("random_state", seed)
     return make_classifier(
         config.kind, cost_fp=settings.cost_fp, cost_fn=settings.cost_fn, **params
     )
@@ -132,10 +136,11 @@ def fit_detector(
     validation_windows = PreparedRecordings.build(
         validation.recordings, label, preprocessing
     ).window_set(channels, config.npre, config.npost, settings.label_tolerance)
+    training_seed = derive_seed(seed, "final", config.kind)
     model, trace = train_with_mining(
-        build_classifier(config, settings),
+        build_classifier(config, settings, training_seed),
         train_windows,
-        seed=derive_seed(seed, "final", config.kind),
+        seed=training_seed,
         background_per_recording=settings.background_per_recording,
         mining_iterations=settings.mining_iterations,
         decision_threshold=settings.decision_threshold,

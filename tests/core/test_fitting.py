@@ -43,3 +43,23 @@ def test_unknown_labels_and_channels_are_clear_errors(snap):
         fit_detector(snap, "slide", DetectorConfig("ls", ("Fz",), 2, 2))
     with pytest.raises(ValueError, match="unknown channels"):
         fit_detector(snap, "snap", DetectorConfig("ls", ("Fw",), 2, 2))
+
+
+@pytest.mark.parametrize("kind", ["ls", "boost", "primal_svm", "dual_svm", "rnn"])
+def test_a_trained_detector_scans_as_it_streams_and_as_it_was_validated(snap, kind):
+    params = {"length_scale": 60.0} if kind == "dual_svm" else {}
+    config = DetectorConfig(kind, ("Fz", "Tx"), npre=6, npost=2, params=params)
+    result = fit_detector(snap, "snap", config, Settings(mining_iterations=2), seed=0)
+    det = result.detector
+    validation = [r for r in snap.recordings if r.name in result.validation_names]
+    scanned = det.scan(validation[0].data)
+    det.reset()
+    pushed = np.array([np.nan if (s := det.push(x)) is None else s for x in validation[0].data])
+    np.testing.assert_allclose(pushed, scanned, rtol=1e-9, atol=1e-9)
+    # the validation windows' scores are the runtime's scores at their anchors + npost
+    ws = result.validation_windows
+    first = ws.recording == 0
+    np.testing.assert_allclose(
+        scanned[ws.anchor[first] + 2], result.estimator.decision_function(ws.X[first]),
+        rtol=1e-9, atol=1e-9,
+    )
