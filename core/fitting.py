@@ -27,11 +27,11 @@ from .evaluation import (
     threshold_replay,
     window_metrics,
 )
-from .preprocessing import fit_preprocessing
+from .preparation import PreparedData
 from .recordings import Dataset
 from .runtime import Detector
 from .seeding import derive_seed
-from .training import MiningTrace, PreparedRecordings, split_by_group, train_with_mining
+from .training import MiningTrace, train_with_mining
 from .windows import WindowSet
 
 
@@ -122,20 +122,14 @@ def fit_detector(
     seed: int = 0,
 ) -> FitResult:
     """Train ``config`` on the training groups and evaluate it on the validation groups."""
-    if label not in dataset.labels:
-        raise ValueError(f"no event labelled {label!r}; labels: {sorted(dataset.labels)}")
-    settings = (settings or Settings()).resolve(dataset, label)
-    channels = config.channel_indices(dataset.channels)
-    train, validation = split_by_group(dataset, settings.validation_fraction, seed)
-    preprocessing = fit_preprocessing(
-        [r.data for r in train], settings.offset, settings.baseline_samples
-    )
-    train_windows = PreparedRecordings.build(train.recordings, label, preprocessing).window_set(
-        channels, config.npre, config.npost, settings.label_tolerance
-    )
-    validation_windows = PreparedRecordings.build(
-        validation.recordings, label, preprocessing
-    ).window_set(channels, config.npre, config.npost, settings.label_tolerance)
+    return fit_prepared(PreparedData.build(dataset, label, settings, seed), config, seed=seed)
+
+
+def fit_prepared(data: PreparedData, config: DetectorConfig, *, seed: int) -> FitResult:
+    """:func:`fit_detector` on already prepared data (the search's final stage calls this)."""
+    settings = data.settings
+    channels = config.channel_indices(data.channels)
+    train_windows, validation_windows = data.windows(channels, config.npre, config.npost)
     training_seed = derive_seed(seed, "final", config.kind)
     model, trace = train_with_mining(
         build_classifier(config, settings, training_seed),
@@ -145,15 +139,27 @@ def fit_detector(
         mining_iterations=settings.mining_iterations,
         decision_threshold=settings.decision_threshold,
     )
+    return evaluate_model(data, config, model, trace, validation_windows)
+
+
+def evaluate_model(
+    data: PreparedData,
+    config: DetectorConfig,
+    model: BaseEstimator,
+    trace: MiningTrace,
+    validation_windows: WindowSet,
+) -> FitResult:
+    """Wrap a trained model in the runtime detector and evaluate it (SPEC §3)."""
+    settings, label = data.settings, data.label
     detector = Detector(
         kind=model.kind,
         params=model.export_params(),
-        dataset_channels=dataset.channels,
-        channel_indices=channels,
+        dataset_channels=data.channels,
+        channel_indices=config.channel_indices(data.channels),
         npre=config.npre,
         npost=config.npost,
-        preprocessing=preprocessing,
-        sample_rate_hz=dataset.sample_rate_hz,
+        preprocessing=data.preprocessing,
+        sample_rate_hz=data.sample_rate_hz,
         threshold=settings.decision_threshold,
     )
     window = window_metrics(
@@ -166,14 +172,14 @@ def fit_detector(
     replay_args = {"mode": settings.replay, "tolerance": settings.label_tolerance}
     replay = stream_replay(
         detector,
-        validation.recordings,
+        data.validation.recordings,
         label,
         max_delay=settings.max_delay,
         refractory=settings.refractory,
         **replay_args,
     )
     baseline = fit_threshold_baseline(
-        train.recordings,
+        data.train.recordings,
         label,
         baseline_samples=settings.baseline_samples,
         horizon_s=settings.threshold_horizon_s,
@@ -182,9 +188,9 @@ def fit_detector(
     baseline_replay = (
         threshold_replay(
             baseline,
-            validation.recordings,
+            data.validation.recordings,
             label,
-            horizon=horizon_samples(settings.threshold_horizon_s, dataset.sample_rate_hz),
+            horizon=horizon_samples(settings.threshold_horizon_s, data.sample_rate_hz),
             **replay_args,
         )
         if baseline is not None
@@ -196,8 +202,8 @@ def fit_detector(
         detector=detector,
         estimator=model,
         trace=trace,
-        train_names=tuple(r.name for r in train),
-        validation_names=tuple(r.name for r in validation),
+        train_names=tuple(r.name for r in data.train),
+        validation_names=tuple(r.name for r in data.validation),
         validation_windows=validation_windows,
         window=window,
         replay=replay,

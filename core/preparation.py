@@ -1,0 +1,149 @@
+"""The prepared data of a training job: split, fitted preprocessing, preprocessed signals.
+
+Built once per job from a dataset, an event label, settings and a seed; identified by a
+content hash (:attr:`PreparedData.digest`) over the recordings and everything that shaped
+the preparation. :meth:`PreparedData.save` writes it as one ``.npy`` array plus JSON so that
+executors can share it between processes by memory map instead of copying it per unit.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .config import Settings
+from .preprocessing import Preprocessing, fit_preprocessing
+from .recordings import Dataset, Event, Recording
+from .training import PreparedRecordings, split_by_group
+from .windows import WindowSet
+
+_ARRAY, _META = "recordings.npy", "prepared.json"
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedData:
+    """Training and validation recordings with their preprocessing, for one event label."""
+
+    dataset: Dataset
+    label: str
+    settings: Settings
+    seed: int
+    train: Dataset
+    validation: Dataset
+    preprocessing: Preprocessing
+    digest: str
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    @classmethod
+    def build(
+        cls, dataset: Dataset, label: str, settings: Settings | None = None, seed: int = 0
+    ) -> PreparedData:
+        """Split by group (S III-A), resolve ``auto`` modes, fit the preprocessing."""
+        if label not in dataset.labels:
+            raise ValueError(f"no event labelled {label!r}; labels: {sorted(dataset.labels)}")
+        settings = (settings or Settings()).resolve(dataset, label)
+        train, validation = split_by_group(dataset, settings.validation_fraction, seed)
+        for part, name in ((train, "training"), (validation, "validation")):
+            if not any(r.event_indices(label).size for r in part):
+                raise ValueError(f"the {name} groups hold no event labelled {label!r}")
+        preprocessing = fit_preprocessing(
+            [r.data for r in train], settings.offset, settings.baseline_samples
+        )
+        return cls._assemble(dataset, label, settings, seed, {r.name for r in train},
+                             preprocessing)
+
+    @classmethod
+    def _assemble(cls, dataset, label, settings, seed, train_names, preprocessing):
+        train = dataset.select(n for n in (r.name for r in dataset) if n in train_names)
+        validation = dataset.select(r.name for r in dataset if r.name not in train_names)
+        meta = _meta(dataset, label, settings, seed, train_names, preprocessing)
+        digest = hashlib.sha256()
+        digest.update(json.dumps(meta, sort_keys=True).encode())
+        for rec in dataset:
+            digest.update(rec.data.tobytes())
+        return cls(dataset, label, settings, seed, train, validation, preprocessing,
+                   digest.hexdigest())
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        return self.dataset.channels
+
+    @property
+    def sample_rate_hz(self) -> float:
+        return self.dataset.sample_rate_hz
+
+    def prepared(self, part: str) -> PreparedRecordings:
+        """Preprocessed signals of the ``train`` or ``validation`` recordings (cached)."""
+        if part not in self._cache:
+            recordings = self.train if part == "train" else self.validation
+            self._cache[part] = PreparedRecordings.build(
+                recordings.recordings, self.label, self.preprocessing
+            )
+        return self._cache[part]
+
+    def windows(
+        self, channels: Sequence[int], npre: int, npost: int
+    ) -> tuple[WindowSet, WindowSet]:
+        """Labelled training and validation windows of one geometry."""
+        tol = self.settings.label_tolerance
+        return (
+            self.prepared("train").window_set(channels, npre, npost, tol),
+            self.prepared("validation").window_set(channels, npre, npost, tol),
+        )
+
+    def save(self, directory: str | Path) -> Path:
+        """Write the recordings as one array and the rest as JSON (see :meth:`load`)."""
+        directory = Path(directory)
+        directory.mkdir(parents=True, exist_ok=True)
+        np.save(directory / _ARRAY, np.concatenate([r.data for r in self.dataset]))
+        meta = _meta(self.dataset, self.label, self.settings, self.seed,
+                     {r.name for r in self.train}, self.preprocessing)
+        (directory / _META).write_text(json.dumps({**meta, "digest": self.digest}))
+        return directory
+
+    @classmethod
+    def load(cls, directory: str | Path) -> PreparedData:
+        """Read what :meth:`save` wrote, the samples memory-mapped read-only."""
+        directory = Path(directory)
+        meta = json.loads((directory / _META).read_text())
+        samples = np.load(directory / _ARRAY, mmap_mode="r", allow_pickle=False)
+        recordings, start = [], 0
+        for entry in meta["recordings"]:
+            stop = start + entry["n_samples"]
+            recordings.append(Recording(
+                entry["name"], samples[start:stop], tuple(meta["channels"]),
+                meta["sample_rate_hz"], entry["group"],
+                tuple(Event(label, index) for label, index in entry["events"]),
+            ))
+            start = stop
+        dataset = Dataset(tuple(recordings), meta["dataset"])
+        prepared = cls._assemble(
+            dataset, meta["label"], Settings.from_dict(meta["settings"]), meta["seed"],
+            set(meta["train"]), Preprocessing.from_dict(meta["preprocessing"]),
+        )
+        if prepared.digest != meta["digest"]:
+            raise ValueError(f"prepared data in {directory} does not match its digest")
+        return prepared
+
+
+def _meta(dataset, label, settings, seed, train_names, preprocessing) -> dict:
+    return {
+        "dataset": dataset.name,
+        "label": label,
+        "seed": int(seed),
+        "settings": settings.to_dict(),
+        "channels": list(dataset.channels),
+        "sample_rate_hz": dataset.sample_rate_hz,
+        "train": sorted(train_names),
+        "preprocessing": preprocessing.to_dict(),
+        "recordings": [
+            {"name": r.name, "group": r.group, "n_samples": r.n_samples,
+             "events": [[e.label, e.index] for e in r.events]}
+            for r in dataset
+        ],
+    }
