@@ -1,9 +1,9 @@
 """The local executor: a process pool that runs a job's units as they become ready.
 
 The prepared data is written once to a temporary folder and memory-mapped by every worker
-process (loaded once per process, never copied per unit). Each worker runs with one BLAS
-thread, so results do not depend on the number of workers, and units are keyed by content,
-so they do not depend on the order in which they finish.
+process (loaded once per process, never copied per unit). Units run on one BLAS thread
+(see :func:`core.search.run_unit`), so results do not depend on the number of workers, and
+they are keyed by content, so they do not depend on the order in which they finish.
 """
 
 from __future__ import annotations
@@ -25,11 +25,6 @@ _worker: dict[str, Any] = {}
 
 
 def _initialise(directory: str, spec: dict[str, Any]) -> None:
-    from threadpoolctl import threadpool_limits
-
-    # one BLAS thread per process: no oversubscription, and bit-identical results
-    # whatever the number of workers
-    _worker["limits"] = threadpool_limits(1)
     _worker["data"] = PreparedData.load(directory)
     _worker["spec"] = JobSpec.from_dict(spec)
 

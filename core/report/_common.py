@@ -12,6 +12,7 @@ from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.text import Text
+from PIL import Image
 
 DPI = 90
 INITIAL_ORDER = ("ls", "boost", "ls+boost")
@@ -139,7 +140,17 @@ def png_data_uri(fig: Figure, dpi: int = DPI) -> str:
         fig.savefig(buffer, format="png", dpi=dpi)
     finally:
         fig.clear()
-    return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode("ascii")
+    return "data:image/png;base64," + base64.b64encode(palette_png(buffer.getvalue())).decode()
+
+
+def palette_png(png: bytes, colours: int = 256) -> bytes:
+    """The PNG reduced to a palette of ``colours`` (a third of the size for line plots, no
+    visible difference at report resolution); the original when that is not smaller."""
+    with Image.open(io.BytesIO(png)) as image:
+        reduced = image.convert("RGB").quantize(colours)
+    buffer = io.BytesIO()
+    reduced.save(buffer, format="PNG")
+    return buffer.getvalue() if buffer.tell() < len(png) else png
 
 
 def colours(n: int) -> list:

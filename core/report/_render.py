@@ -46,10 +46,12 @@ def render_report(
     Inline CSS and inline PNG figures (matplotlib Agg), no script and no external resource.
     Sections, each left out when its stage did not run: the selected detector and the job
     specification; the training recordings aligned at the event (S Figs. 2, 5); the channel
-    subsets (S Fig. 3); the window sizes (S Fig. 4) with S Table I; the SVM grids with S
-    Table II; the RNN window search with K Table I; the selection; one validation recording
-    replayed by ``detector`` against ``baseline`` (needs ``detector``). Every string taken
-    from the data (channel, file and group names, settings) is HTML-escaped.
+    subsets (S Fig. 3); the window sizes (S Fig. 4); S Table I; the SVM grids (the best
+    few configurations) with S Table II; the RNN window search with K Table I; the
+    selection; any other stage as a plain table; one validation recording (``replay_recording``,
+    else the first recording not in ``train_names``) replayed by ``detector`` against
+    ``baseline`` (no replay without ``detector``). Every string taken from the data
+    (channel, file, group and dataset names, settings, stage titles) is HTML-escaped.
     """
     spec = result.get("spec") or {}
     selected = result.get("selected") or None
@@ -60,12 +62,14 @@ def render_report(
         if kept:
             sections.append((anchor, title, section(anchor, title, kept)))
 
-    add("summary", "Selected detector", [_summary(selected, dataset)])
+    add("summary", "Selected detector", [_summary(selected, dataset, result.get("model"))])
     add("job", "Job specification", [spec_tables(spec), _timings(result.get("timings"))])
     add("recordings", "Training recordings (S Figs. 2 and 5)",
         [_aligned(dataset, train_names, label)])
     add("channels", "Channel subsets (S Fig. 3)", _channels_section(result))
-    add("windows", "Window sizes (S Fig. 4, Table I)", _windows_section(result))
+    add("windows", "Window sizes (S Fig. 4)", _windows_section(result))
+    add("initial", "Initial training (S Table I)", [table_one(
+        stage_rows(result, "channels"), stage_rows(result, "npost"), stage_rows(result, "npre"))])
     add("svm", "SVM grid (S III-F-4, Table II)", _svm_section(result))
     add("rnn", "RNN window search (K Sec. II-C, Table I)", _rnn_section(result))
     add("selection", "Selection", [_stage_intro(result, "selection"),
@@ -105,20 +109,21 @@ def _headline(selected: Mapping[str, Any] | None) -> str:
         text += (f" Stream replay: {fmt(stream.get('hits'))} of {events} events detected, "
                  f"{fmt(stream.get('false_alarms'))} false alarms.")
     base = selected.get("threshold_baseline") or {}
-    if base.get("saved_ms_median") is not None:
-        text += (f" It fires {fmt(base['saved_ms_median'])} ms earlier (median) than the "
-                 f"best threshold detector ({fmt(base.get('channel'))}).")
+    saved = base.get("saved_ms_median")
+    if isinstance(saved, int | float):
+        text += (f" It fires {fmt(abs(saved))} ms {'earlier' if saved >= 0 else 'later'} "
+                 f"(median) than the best threshold detector ({fmt(base.get('channel'))}).")
     return paragraph(text, "headline")
 
 
-def _summary(selected: Mapping[str, Any] | None, dataset: Dataset) -> str:
+def _summary(selected: Mapping[str, Any] | None, dataset: Dataset, model: Any) -> str | None:
     if not selected:
-        return paragraph("The job selected no detector.", "note")
+        return None  # the headline says so
     npre, npost = selected.get("npre"), selected.get("npost")
     window_ms = None
     if isinstance(npre, int) and isinstance(npost, int):
         window_ms = (npre + 1 + npost) * 1000.0 / dataset.sample_rate_hz
-    return selected_tables(selected, window_ms)
+    return selected_tables(selected, window_ms, model if isinstance(model, Mapping) else None)
 
 
 def _timings(timings: Any) -> str | None:
@@ -142,16 +147,17 @@ def _full_table(rows: list, what: str = "rows") -> str | None:
 
 def _aligned(dataset: Dataset, train_names: Sequence[str], label: str) -> str | None:
     """S Figs. 2 and 5: the training recordings shifted so that the event is at t = 0."""
+    what = "training recordings"
     try:
         training = dataset.select(train_names)
     except RecordingError:  # no training recording named: show them all
-        training = dataset
+        training, what = dataset, "recordings"
     if not any(r.event_indices(label).size for r in training):
         return None
     fig = aligned_figure(training, label, before_s=2.0, after_s=1.0,
-                         title=f"{training.name}: {len(training)} training recordings "
+                         title=f"{training.name}: {len(training)} {what} "
                                f"aligned at '{label}' (S Fig. 2)")
-    return figure(fig, f"{len(training)} training recordings, one colour per group, shifted "
+    return figure(fig, f"{len(training)} {what}, one colour per group, shifted "
                        f"so that the '{label}' event is at t = 0 (at most 2 s before and 1 s "
                        "after it).")
 
@@ -172,8 +178,7 @@ def _windows_section(result: Mapping[str, Any]) -> list[str | None]:
     return [_stage_intro(result, "npost"), _stage_intro(result, "npre"),
             fig and figure(fig, "Cost J (×) and the penalised measures J1, J2 (○) against "
                                 "npost and npre per configuration (S Fig. 4); the filled "
-                                "marker is the chosen value."),
-            table_one(stage_rows(result, "channels"), npost, npre)]
+                                "marker is the chosen value.")]
 
 
 def _svm_section(result: Mapping[str, Any]) -> list[str | None]:
@@ -236,7 +241,10 @@ def _replay(result: Mapping[str, Any], dataset: Dataset, train_names: Sequence[s
             return None
         recording = candidates[0]
     rules = _replay_rules(result.get("spec") or {}, dataset, label)
-    fig, facts = replay_figure(detector, recording, label, baseline, rules)
+    try:
+        fig, facts = replay_figure(detector, recording, label, baseline, rules)
+    except ValueError as error:  # e.g. a recording whose channels the detector lacks
+        return paragraph(f"Recording {recording.name} could not be replayed: {error}", "note")
     return figure(fig, _replay_caption(facts, rules, baseline))
 
 

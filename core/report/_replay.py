@@ -130,10 +130,11 @@ def _baseline_panel(ax: Axes, baseline: ThresholdBaseline, recording: Recording,
     theirs = classify_detections(recording.name, fired, recording.event_indices(label),
                                  npost=0, tolerance=rules.tolerance, max_delay=rules.horizon)
     saved = saved_ms([ours], [theirs], rate)
-    sign = "" if baseline.polarity > 0 else "−"
+    name = mpl_text(baseline.channel)
+    text = f"{name} − baseline" if baseline.polarity > 0 else f"−({name} − baseline)"
     unit = channel_unit(baseline.channel)
     ax.plot(np.arange(recording.n_samples) / rate, signal, color="#8c564b", lw=0.9,
-            label=f"{sign}({mpl_text(baseline.channel)} − baseline)")
+            label=text)
     ax.axhline(baseline.threshold, color="grey", lw=0.8, ls=":", label="baseline threshold")
     ax.set_ylabel(f"threshold signal\n[{unit}]" if unit else "threshold signal")
     ax.legend(fontsize=7.5, loc="center left", bbox_to_anchor=(1.01, 0.5))

@@ -111,7 +111,8 @@ def _dual_panel(fig: Figure, ax: Axes, rows: Sequence[Row]) -> None:
     ax.set_xlabel("P (penalty)")
     ax.set_ylabel("l (kernel length scale)")
     ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=7.5, loc="upper left", framealpha=0.8)
+    ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=3,
+              frameon=False)
 
 
 def svm_figure(rows: Sequence[Row]) -> Figure | None:

@@ -25,16 +25,21 @@ def _initial_rank(initial: Any) -> int:
     return INITIAL_ORDER.index(initial) if initial in INITIAL_ORDER else len(INITIAL_ORDER)
 
 
-def _by_config(rows: Sequence[Row], score: str) -> dict[tuple, Row]:
-    chosen = best_rows(rows, lambda r: (str(r.get("initial")), channels_of(r)), score)
-    return {(str(r.get("initial")), channels_of(r)): r for r in chosen}
+def _config(row: Row) -> tuple:
+    return (str(row.get("initial")), channels_of(row))
+
+
+def _by_config(rows: Sequence[Row], score: str, reduce_by=_config) -> dict[tuple, Row]:
+    """The kept row of each configuration (initial, channels), by the stage's ``best``
+    flags or else the lowest ``score`` per ``reduce_by`` group."""
+    return {_config(r): r for r in best_rows(rows, reduce_by, score)}
 
 
 def table_one(channels: Sequence[Row], npost: Sequence[Row], npre: Sequence[Row]) -> str | None:
     """S Table I: per initial training and number of channels, the chosen channels (stage 1),
     npost (stage 2, by J1) and npre (stage 3, by J2), with the costs that chose them."""
-    subsets = _by_config(
-        channels, "cost") if channels else {}
+    subsets = _by_config(channels, "cost", lambda r: (
+        str(r.get("initial")), int(r.get("n_channels") or len(channels_of(r)))))
     posts, pres = _by_config(npost, "j1"), _by_config(npre, "j2")
     keys = list(dict.fromkeys([*subsets, *posts, *pres]))
     if not keys:
@@ -129,14 +134,28 @@ def selection_table(rows: Sequence[Row]) -> str | None:
 
 
 def generic_table(rows: Sequence[Row]) -> str | None:
-    """Any other stage: one column per key, in the order the keys first appear."""
+    """Any stage's rows: one column per key, in the order the keys first appear; the rows
+    its reducer kept (``best``, ``selected``) highlighted."""
     if not rows:
         return None
     headers = list(dict.fromkeys(key for row in rows for key in row))
-    return table(headers, [[row.get(h) for h in headers] for row in rows])
+    return table(headers, [[row.get(h) for h in headers] for row in rows],
+                 row_classes=["best" if r.get("best") or r.get("selected") else None
+                              for r in rows])
 
 
-def spec_tables(spec: Mapping[str, Any]) -> str:
+LABELS = {
+    "fp": "false positives (fp)", "fn": "false negatives (fn)", "cost": "cost J (S eq. 1)",
+    "f1": "F1 (K eq. 7)", "false_alarms": "false alarms", "delay_ms_median": "median delay [ms]",
+    "delay_ms_max": "largest delay [ms]", "saved_ms_median": "median ms saved",
+}
+
+
+def _labelled(items: Mapping[str, Any]) -> list[tuple[str, Any]]:
+    return [(LABELS.get(k, str(k).replace("_", " ")), v) for k, v in items.items()]
+
+
+def spec_tables(spec: Mapping[str, Any]) -> str | None:
     """The job specification: event, procedure, profile, seed, settings, stage settings."""
     head = [(name, spec.get(name)) for name in ("event", "procedure", "profile", "seed")
             if name in spec]
@@ -146,11 +165,15 @@ def spec_tables(spec: Mapping[str, Any]) -> str:
     for name, caption in (("settings", "Settings"), ("stage_settings", "Stage settings")):
         if isinstance(spec.get(name), Mapping) and spec[name]:
             parts.append(key_values(spec[name], caption))
+    if not parts:
+        return None
     return f'<div class="cards">{"".join(f"<div>{p}</div>" for p in parts)}</div>'
 
 
-def selected_tables(selected: Mapping[str, Any], window_ms: float | None) -> str:
-    """SPEC §5 ``selected``: the detector, its validation metrics and the baseline."""
+def selected_tables(selected: Mapping[str, Any], window_ms: float | None,
+                    model: Mapping[str, Any] | None = None) -> str:
+    """SPEC §5 ``selected``: the detector, its validation metrics and the baseline; the
+    registered model's name and version when there is one."""
     npre, npost = selected.get("npre"), selected.get("npost")
     detector = [("classifier", kind_name(selected.get("kind"))),
                 ("initial training", initial_name(selected["initial"])
@@ -158,12 +181,16 @@ def selected_tables(selected: Mapping[str, Any], window_ms: float | None) -> str
                 ("channels", list(selected.get("channels") or ())),
                 ("npre", npre), ("npost", npost), ("window [ms]", window_ms),
                 ("parameters", selected.get("params") or {})]
+    if model:
+        detector += [("model", model.get("name")), ("version", model.get("version"))]
     validation = selected.get("validation") or {}
     parts = [key_values(detector, "Selected detector")]
     if validation.get("window"):
-        parts.append(key_values(validation["window"], "Validation windows (S eq. 1, K eq. 7)"))
+        parts.append(key_values(_labelled(validation["window"]), "Validation windows"))
     if validation.get("stream"):
-        parts.append(key_values(validation["stream"], "Stream replay (validation recordings)"))
+        parts.append(key_values(_labelled(validation["stream"]),
+                                "Stream replay (validation recordings)"))
     if selected.get("threshold_baseline"):
-        parts.append(key_values(selected["threshold_baseline"], "Threshold baseline (S IV)"))
+        parts.append(key_values(_labelled(selected["threshold_baseline"]),
+                                "Threshold baseline (S IV)"))
     return f'<div class="cards">{"".join(f"<div>{p}</div>" for p in parts)}</div>'

@@ -11,6 +11,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from threadpoolctl import ThreadpoolController
+
 from ..preparation import PreparedData
 from . import rnn, staged
 from .final import final_unit_task, run_final, select
@@ -34,9 +36,10 @@ def _staged_units(name: str, spec: JobSpec, data: PreparedData, history: History
     if name == "npre":
         return staged.sweep_units("npre", spec, staged.chosen_npost(spec, data, history))
     if name == "svm_coarse":
-        return staged.svm_coarse_units(spec, data, history)
+        return staged.svm_coarse_units(spec, staged.chosen_npre(spec, data, history))
     if name == "svm_refine":
-        return staged.svm_refine_units(spec, data, history)
+        return staged.svm_refine_units(spec, staged.chosen_npre(spec, data, history),
+                                       history["svm_coarse"])
     chosen = select(staged_candidates(spec, data, history))
     return (Unit("final", "final", final_unit_task(chosen, data.channels)),)
 
@@ -69,8 +72,20 @@ def next_stage(spec: JobSpec, data: PreparedData, history: History) -> Stage | N
     return build_stage(names[position], spec, data, history)
 
 
+_threads = ThreadpoolController()
+
+
 def run_unit(spec: JobSpec, data: PreparedData, unit: Unit) -> dict[str, Any]:
-    """Run one unit; the record is a small JSON-able dict, the same on every run."""
+    """Run one unit; the record is a small JSON-able dict, the same on every run.
+
+    BLAS runs on one thread inside a unit: a multi-threaded BLAS may sum in another order,
+    and records must not depend on where (or beside how many others) a unit ran.
+    """
+    with _threads.limit(limits=1, user_api="blas"):
+        return _run_unit(spec, data, unit)
+
+
+def _run_unit(spec: JobSpec, data: PreparedData, unit: Unit) -> dict[str, Any]:
     if unit.stage == "final":
         if spec.procedure == "rnn":
             return rnn.run_rnn_final(spec, data, unit.task)

@@ -139,21 +139,21 @@ def coarse_points(spec: JobSpec, kind: str) -> list[tuple[float, float | None]]:
     return [(P, f) for P in s.dual_P for f in s.dual_l]
 
 
-def _svm_task(kind, point, c):
+def svm_task(kind, point, c):
     return evaluation_task(kind, c.channels, c.npre, c.npost, svm_params(kind, *point, c))
 
 
-def svm_coarse_units(spec: JobSpec, data: PreparedData, history: History) -> tuple[Unit, ...]:
+def svm_coarse_units(spec: JobSpec, kept: list[Candidate]) -> tuple[Unit, ...]:
     return unique_units([
-        evaluation_unit("svm_coarse", _svm_task(kind, point, c))
-        for c in chosen_npre(spec, data, history)
+        evaluation_unit("svm_coarse", svm_task(kind, point, c))
+        for c in kept
         for kind in SVMS
         for point in coarse_points(spec, kind)
     ])
 
 
 def _best_point(records, kind, points, c):
-    return best(points, lambda p: records[evaluation_key(_svm_task(kind, p, c))]["cost"],
+    return best(points, lambda p: records[evaluation_key(svm_task(kind, p, c))]["cost"],
                 tie=lambda p: (p[0], -(p[1] or 0.0)))
 
 
@@ -165,12 +165,15 @@ def refine_points(spec: JobSpec, kind: str, chosen: tuple[float, float | None]) 
             for f in refined_grid(s.dual_l, chosen[1], s.dual_refine_points)]
 
 
-def svm_refine_units(spec: JobSpec, data: PreparedData, history: History) -> tuple[Unit, ...]:
-    records, units = history["svm_coarse"], []
-    for c in chosen_npre(spec, data, history):
+def svm_refine_units(
+    spec: JobSpec, kept: list[Candidate], coarse: dict[str, dict]
+) -> tuple[Unit, ...]:
+    """Refined grid points around each configuration's best coarse point, new ones only."""
+    records, units = coarse, []
+    for c in kept:
         for kind in SVMS:
             chosen = _best_point(records, kind, coarse_points(spec, kind), c)
-            units += [evaluation_unit("svm_refine", _svm_task(kind, p, c))
+            units += [evaluation_unit("svm_refine", svm_task(kind, p, c))
                       for p in refine_points(spec, kind, chosen)]
     done = set(records)
     return unique_units([u for u in units if u.key not in done])
@@ -187,7 +190,7 @@ def svm_results(spec: JobSpec, data: PreparedData, history: History) -> list[dic
             points = list(dict.fromkeys(coarse + refine_points(spec, kind, chosen)))
             winner = _best_point(records, kind, points, c)
             for p in points:
-                record = records[evaluation_key(_svm_task(kind, p, c))]
+                record = records[evaluation_key(svm_task(kind, p, c))]
                 rows.append({"candidate": c, "kind": kind, "point": p,
                              "params": svm_params(kind, *p, c),
                              "grid": "coarse" if p in coarse else "refined",

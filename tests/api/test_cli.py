@@ -66,3 +66,36 @@ def test_fit_reports_bad_input_in_one_line(snap_dir, tmp_path):
     assert unknown.returncode == 2 and "unknown channels ['Fw']" in unknown.stderr
     bad_param = run("fit", str(snap_dir), "--event", "snap", "--kind", "ls", "--param", "P=1")
     assert bad_param.returncode == 2 and "P" in bad_param.stderr
+
+
+def test_train_is_identical_on_one_and_two_workers_and_writes_its_outputs(snap_dir, tmp_path):
+    outputs = {}
+    for workers in ("1", "2"):
+        summary = tmp_path / f"summary{workers}.json"
+        done = run("train", str(snap_dir), "--event", "snap", "--profile", "quick",
+                   "--workers", workers, "--json", str(summary),
+                   "--out", str(tmp_path / f"model{workers}.zip"),
+                   "--report", str(tmp_path / f"report{workers}.html"))
+        assert done.returncode == 0, done.stderr
+        assert "Selected detector" in done.stdout and "stream replay" in done.stdout
+        assert "channels" in done.stderr and "final" in done.stderr  # the progress bars
+        result = json.loads(summary.read_text())
+        assert result.pop("timings")["workers"] == int(workers)
+        outputs[workers] = result
+    assert json.dumps(outputs["1"], sort_keys=True) == json.dumps(outputs["2"], sort_keys=True)
+    result = outputs["2"]
+    assert [s["name"] for s in result["stages"]] == ["channels", "npost", "npre", "svm",
+                                                     "selection"]
+    detector, manifest = read_bundle(tmp_path / "model2.zip")
+    assert manifest["validation"] == result["selected"]["validation"]
+    assert list(detector.channels) == result["selected"]["channels"]
+    assert manifest["provenance"]["config"]["profile"] == "quick"
+    html = (tmp_path / "report2.html").read_text()
+    assert html.lstrip().lower().startswith("<!doctype html") and "data:image/png;base64" in html
+
+
+def test_train_refuses_unknown_events_and_bad_worker_counts(snap_dir):
+    done = run("train", str(snap_dir), "--event", "slide", "--profile", "quick")
+    assert done.returncode == 2 and "no event labelled 'slide'" in done.stderr
+    done = run("train", str(snap_dir), "--event", "snap", "--workers", "0")
+    assert done.returncode == 2 and "--workers" in done.stderr

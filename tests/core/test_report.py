@@ -252,7 +252,7 @@ def test_a_staged_report_is_one_self_contained_page_with_the_papers_plots(staged
     _assert_self_contained(staged_html)
     page = _parse(staged_html)
     for heading in ("Selected detector", "Job specification", "Training recordings",
-                    "Channel subsets", "Window sizes", "SVM grid", "Selection",
+                    "Channel subsets", "Window sizes", "Initial training", "SVM grid", "Selection",
                     "Validation replay"):
         assert any(h.startswith(heading) for h in page.h2), (heading, page.h2)
     # aligned, channels, windows, 4 SVM grids, replay
@@ -310,7 +310,7 @@ def test_an_rnn_report_renders_k_table_one_and_no_channel_stage(fitted):
 
 
 def test_absent_stages_and_detector_degrade_gracefully(fitted):
-    dataset, fit = fitted
+    dataset, _ = fitted
     result = {"spec": {}, "stages": [{"name": "custom", "title": "<Custom> stage",
                                       "rows": [{"a": 1, "b": "<x>"}]}]}
     page_html = render_report(result, dataset=dataset, train_names=(), label="snap")
@@ -325,3 +325,19 @@ def test_subset_jitter_is_small_and_deterministic():
     values = [subset_jitter(s) for s in itertools.combinations(CHANNELS, 2)]
     assert values == [subset_jitter(s) for s in itertools.combinations(CHANNELS, 2)]
     assert max(map(abs, values)) <= JITTER and len(set(values)) == len(values)
+
+
+def test_a_result_without_best_flags_is_reduced_as_the_search_would(fitted):
+    dataset, fit = fitted
+    result = staged_result(fit.selected("ls"))
+    for entry in result["stages"]:
+        for row in entry["rows"]:
+            row.pop("best", None)
+    result["stages"] = [s for s in result["stages"] if s["name"] in ("channels", "svm")]
+    page = _parse(render_report(result, dataset=dataset, train_names=fit.train_names,
+                                label="snap"))
+    # every size 1..6 gets its best subset; no window stages, so npre/npost are missing
+    assert len(_table(page, "S Table I:")) == len(INITIALS) * len(CHANNELS)
+    assert len(_table(page, "S Table II:")) == len(INITIALS) * 2
+    assert not any(h.startswith("Window sizes") for h in page.h2)
+    assert any(h.startswith("Initial training") for h in page.h2)
