@@ -76,7 +76,8 @@ def classify_detections(
         if hit.size == 0:
             outcome.false_alarms.append(int(s))
         else:
-            outcome.hits.setdefault(int(events[hit[0]]), int(s))
+            # the latest event whose interval holds it: the nearest one it can follow
+            outcome.hits.setdefault(int(events[hit[-1]]), int(s))
     outcome.misses = [int(e) for e in events if int(e) not in outcome.hits]
     return outcome
 

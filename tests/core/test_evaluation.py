@@ -100,3 +100,10 @@ def test_threshold_baseline_has_no_false_alarm_on_training_and_fires_late():
                for e in o.hits]
     saved = saved_ms(learned, outcomes, 250.0)
     assert len(saved) == 4 and min(saved) > 60.0
+
+
+def test_a_detection_in_two_event_intervals_belongs_to_the_later_event():
+    # intervals [98, 227] and [178, 307] overlap; a detection at anchor 200 follows event 180
+    o = classify_detections("log", np.array([200]), np.array([100, 180]), npost=0,
+                            tolerance=2, max_delay=125)
+    assert o.hits == {180: 200} and o.misses == [100]
