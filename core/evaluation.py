@@ -29,7 +29,14 @@ def window_metrics(
 
     Precision (recall) is 1 when nothing is predicted (nothing is positive): no error made.
     """
-    tp, fp, fn, tn = count_errors(y, scores, threshold)
+    return metrics_from_counts(*count_errors(y, scores, threshold), cost_fp=cost_fp,
+                               cost_fn=cost_fn)
+
+
+def metrics_from_counts(
+    tp: int, fp: int, fn: int, tn: int, *, cost_fp: float, cost_fn: float
+) -> dict:
+    """The metrics of :func:`window_metrics` from the four counts."""
     precision = tp / (tp + fp) if tp + fp else 1.0
     recall = tp / (tp + fn) if tp + fn else 1.0
     f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0

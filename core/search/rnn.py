@@ -15,11 +15,11 @@ import numpy as np
 
 from ..classifiers import ElmanRNN
 from ..config import DetectorConfig
-from ..evaluation import window_metrics
+from ..evaluation import metrics_from_counts
 from ..fitting import evaluate_model
 from ..preparation import PreparedData
-from ..seeding import derive_seed
-from ..training import MiningTrace, PreparedRecordings
+from ..seeding import derive_seeds
+from ..training import MiningTrace, PreparedRecordings, count_errors
 from ..windows import WindowSet, anchor_labels, window_length
 from .final import final_record
 from .grids import best
@@ -85,31 +85,35 @@ def _unit(stage: str, task: dict) -> Unit:
     return Unit(stage, f"rnn|pre{task['npre']}|post{task['npost']}|r{task['ratio']}", task)
 
 
-def _train(spec: JobSpec, data: PreparedData, task: dict) -> tuple[ElmanRNN, WindowSet]:
-    tol = data.settings.label_tolerance
-    train = sampled_windows(data.prepared("train"), _all_channels(data), task["npre"],
-                            task["npost"], task["ratio"], tol)
-    model = ElmanRNN(n_channels=len(data.channels), cost_fp=data.settings.cost_fp,
-                     cost_fn=data.settings.cost_fn,
-                     random_state=derive_seed(spec.seed, "rnn", task["npre"], task["npost"],
-                                              task["ratio"]))
-    return model.fit(train.X, train.y), train
+def _fits(spec: JobSpec, data: PreparedData, task: dict):
+    """One RNN per seed of the job (K trains once; seeds make F1 = 1 a firmer criterion),
+    each with its validation counts. Seeds derive from the job seed and the task."""
+    settings, channels = data.settings, _all_channels(data)
+    train = sampled_windows(data.prepared("train"), channels, task["npre"], task["npost"],
+                            task["ratio"], settings.label_tolerance)
+    validation = sampled_windows(data.prepared("validation"), channels, task["npre"],
+                                 task["npost"], None, settings.label_tolerance)
+    for seed in derive_seeds(spec.seed, settings.seeds, "rnn", task["npre"], task["npost"],
+                             task["ratio"]):
+        model = ElmanRNN(n_channels=len(channels), cost_fp=settings.cost_fp,
+                         cost_fn=settings.cost_fn, random_state=seed).fit(train.X, train.y)
+        yield model, train, count_errors(validation.y, model.decision_function(validation.X))
+
+
+def _metrics(tp: int, fp: int, fn: int, tn: int, settings) -> dict[str, Any]:
+    """K Table I's columns (precision, recall, F1 by K eq. 7) from summed counts."""
+    return metrics_from_counts(tp, fp, fn, tn, cost_fp=settings.cost_fp,
+                               cost_fn=settings.cost_fn)
 
 
 def run_rnn_unit(spec: JobSpec, data: PreparedData, task: dict) -> dict[str, Any]:
     """Train on the training recordings' sampled windows and score every validation window
-    before each event (TP, TN, FP, FN, precision, recall, F1 — K Table I)."""
-    model, _ = _train(spec, data, task)
-    return _validation_metrics(model, data, task)
-
-
-def _validation_metrics(model: ElmanRNN, data: PreparedData, task: dict) -> dict[str, Any]:
-    validation = sampled_windows(data.prepared("validation"), _all_channels(data),
-                                 task["npre"], task["npost"], None,
-                                 data.settings.label_tolerance)
-    m = window_metrics(validation.y, model.decision_function(validation.X),
-                       cost_fp=data.settings.cost_fp, cost_fn=data.settings.cost_fn)
-    return {k: m[k] for k in ("tp", "tn", "fp", "fn", "precision", "recall", "f1", "cost")}
+    before each event (TP, TN, FP, FN, precision, recall, F1 — K Table I), counts summed
+    over the job's seeds: F1 = 1 means every seed classified every window right."""
+    totals = np.zeros(4, dtype=np.int64)
+    for _, _, counts in _fits(spec, data, task):
+        totals += counts
+    return _metrics(*(int(v) for v in totals), data.settings)
 
 
 def grow_units(spec: JobSpec) -> tuple[Unit, ...]:
@@ -149,13 +153,17 @@ def final_unit(spec: JobSpec, history: History) -> Unit:
 
 
 def run_rnn_final(spec: JobSpec, data: PreparedData, task: dict) -> dict[str, Any]:
-    """Train with ``final_ratio`` and evaluate like every selected detector (SPEC §3)."""
-    model, train = _train(spec, data, task)
+    """Train with ``final_ratio`` (one model per seed, the best validation F1 kept — the
+    first seed on ties) and evaluate it like every selected detector (SPEC §3)."""
+    fits = list(_fits(spec, data, task))
+    scored = [(_metrics(*counts, data.settings)["f1"], -k) for k, (_, _, counts) in
+              enumerate(fits)]
+    model, train, counts = fits[-max(scored)[1]]
     config = DetectorConfig("rnn", data.channels, task["npre"], task["npost"])
     _, validation_windows = data.windows(_all_channels(data), task["npre"], task["npost"])
     result = evaluate_model(data, config, model, MiningTrace(1, train.n_windows),
                             validation_windows)
-    k_row = _validation_metrics(model, data, task)
+    k_row = _metrics(*counts, data.settings)
     return final_record(result, None, {"rnn_final": {**task, **k_row}})
 
 
