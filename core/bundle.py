@@ -74,6 +74,21 @@ def detector_manifest(detector: Detector) -> dict[str, Any]:
     }
 
 
+def detector_from_manifest(manifest: Mapping[str, Any], params: Mapping) -> Detector:
+    """The inverse of :func:`detector_manifest`, given the classifier's parameters."""
+    return Detector(
+        kind=manifest["kind"],
+        params=params,
+        dataset_channels=manifest["dataset_channels"],
+        channel_indices=manifest["channel_indices"],
+        npre=manifest["npre"],
+        npost=manifest["npost"],
+        preprocessing=Preprocessing.from_dict(manifest["preprocessing"]),
+        sample_rate_hz=manifest["sample_rate_hz"],
+        threshold=manifest["decision_threshold"],
+    )
+
+
 _README = """Transient detector bundle ({format})
 
 kind: {kind}; channels: {channels}; npre={npre}, npost={npost} at {rate} Hz.
@@ -161,17 +176,7 @@ def read_bundle(source: str | Path | bytes | BinaryIO) -> tuple[Detector, dict[s
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         raise BundleError(f"manifest format is not {FORMAT}")
     try:
-        detector = Detector(
-            kind=manifest["kind"],
-            params=params,
-            dataset_channels=manifest["dataset_channels"],
-            channel_indices=manifest["channel_indices"],
-            npre=manifest["npre"],
-            npost=manifest["npost"],
-            preprocessing=Preprocessing.from_dict(manifest["preprocessing"]),
-            sample_rate_hz=manifest["sample_rate_hz"],
-            threshold=manifest["decision_threshold"],
-        )
+        detector = detector_from_manifest(manifest, params)
     except (KeyError, TypeError, ValueError) as exc:
         raise BundleError(f"manifest is incomplete or invalid: {exc}") from None
     return detector, manifest

@@ -12,11 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from ..bundle import detector_manifest
+from ..bundle import detector_from_manifest, detector_manifest
 from ..config import DetectorConfig
 from ..fitting import FitResult
 from ..preparation import PreparedData
-from ..preprocessing import Preprocessing
 from ..runtime import Detector
 from .grids import best
 
@@ -77,17 +76,7 @@ def detector_from_record(record: dict[str, Any]) -> Detector:
     d = record["detector"]
     params = {k: np.asarray(p["values"], dtype=p["dtype"]).reshape(p["shape"])
               for k, p in d["params"].items()}
-    return Detector(
-        kind=d["kind"],
-        params=params,
-        dataset_channels=d["dataset_channels"],
-        channel_indices=d["channel_indices"],
-        npre=d["npre"],
-        npost=d["npost"],
-        preprocessing=Preprocessing.from_dict(d["preprocessing"]),
-        sample_rate_hz=d["sample_rate_hz"],
-        threshold=d["decision_threshold"],
-    )
+    return detector_from_manifest(d, params)
 
 
 def config_of(task: dict[str, Any]) -> DetectorConfig:

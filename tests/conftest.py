@@ -1,4 +1,4 @@
-"""Small datasets for the search tests: real simulated recordings, few channels."""
+"""Shared fixtures: small real datasets (simulated recordings, few channels)."""
 
 import pytest
 
