@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from . import fit, simulate, train
+from . import db, fit, keys, serve, simulate, train
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -15,7 +15,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Train, evaluate and run detectors of contact-force transients.",
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (simulate, fit, train):
+    for module in (simulate, fit, train, serve, db, keys):
         module.register(commands)
     return parser
 

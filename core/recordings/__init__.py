@@ -2,11 +2,27 @@
 
 from .folder import LABELS_FILE, load_folder, load_recording, write_folder
 from .model import Dataset, Event, Recording, RecordingError
-from .readers import RATE_TOLERANCE, TIME_COLUMNS, Table, read_csv, read_npz, read_table
+from .parquet import read_parquet
+from .readers import (
+    BAG_SUFFIXES,
+    RATE_TOLERANCE,
+    SUFFIXES,
+    TIME_COLUMNS,
+    Table,
+    read_csv,
+    read_npz,
+    read_table,
+)
+from .rosbag import JITTER_TOLERANCE, MAX_GAP_PERIODS, MESSAGE_TYPES, read_rosbag
 
 __all__ = [
+    "BAG_SUFFIXES",
+    "JITTER_TOLERANCE",
     "LABELS_FILE",
+    "MAX_GAP_PERIODS",
+    "MESSAGE_TYPES",
     "RATE_TOLERANCE",
+    "SUFFIXES",
     "TIME_COLUMNS",
     "Dataset",
     "Event",
@@ -17,6 +33,8 @@ __all__ = [
     "load_recording",
     "read_csv",
     "read_npz",
+    "read_parquet",
+    "read_rosbag",
     "read_table",
     "write_folder",
 ]

@@ -1,11 +1,11 @@
-"""The folder format of SPEC §2: ``labels.json`` beside one CSV (or NPZ) per recording.
+"""The folder format of SPEC §2: ``labels.json`` beside one CSV (or NPZ, Parquet) per recording.
 
 ``labels.json`` is a JSON list with one entry per recording::
 
     [{"file": "part03_rec2.csv", "group": "part03", "sample_rate_hz": 250,
       "events": [{"label": "snap", "index": 612}, {"label": "slip", "t": 3.1}]}, ...]
 
-``file`` (a plain file name in the folder, .csv or .npz), ``group`` (a non-blank string)
+``file`` (a plain file name in the folder, .csv, .npz or .parquet), ``group`` (a non-blank string)
 and ``events`` (a list, possibly empty) are required; ``sample_rate_hz`` is optional when
 the file has a time column. An event gives its sample ``index`` or its time ``t`` in
 seconds, never both. Unknown keys are refused (they are usually typos).
@@ -18,7 +18,7 @@ import io
 import json
 import math
 import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -210,21 +210,24 @@ def load_recording(
     group: str,
     events: Sequence[Mapping],
     sample_rate_hz: float | None = None,
+    topic: str | None = None,
 ) -> Recording:
-    """One recording from a CSV/NPZ ``source`` (path, bytes or binary file object).
+    """One recording from an uploaded ``source`` (path, bytes or binary file object).
 
     ``file`` is its name (the suffix picks the reader; errors and the recording's
     ``name`` use it); ``events`` is a list of ``{label, index}`` or ``{label, t}`` dicts as
     in labels.json. Event times ``t`` map to the nearest sample on the file's time base
     (``t0`` of its time column, 0 without one). Errors about the arguments name
-    ``group``, ``sample_rate_hz`` or ``events[k].…`` in ``field``.
+    ``group``, ``sample_rate_hz`` or ``events[k].…`` in ``field``. ``topic`` selects the
+    topic of a ROS 2 bag (.mcap, .db3, or a .zip of the bag directory); see
+    :func:`~core.recordings.readers.read_table`.
     """
     if not isinstance(file, str) or not file:
         raise RecordingError("a file name is required", field="file")
     group = _check_group(group, file)
     rate = check_sample_rate(sample_rate_hz, file=file)
     specs = _parse_events(events, file)
-    table = read_table(source, file=file, sample_rate_hz=rate)
+    table = read_table(source, file=file, sample_rate_hz=rate, topic=topic)
     return Recording(
         name=file,
         data=table.data,
@@ -250,7 +253,34 @@ def load_folder(directory: str | Path) -> Dataset:
         raise RecordingError(f"{directory} is not a directory", file=str(directory))
     root = directory.resolve()
     entries = _read_labels(directory / LABELS_FILE)
+    return Dataset(_load_listed(entries, lambda file, k: _entry_path(root, file, k)),
+                   name=root.name)
 
+
+def load_archive(labels: bytes, member: Callable[[str], bytes | None],
+                 name: str = "archive") -> list[tuple[str, bytes, Recording]]:
+    """The folder format from an archive (a bulk upload): ``labels`` is labels.json's
+    bytes, ``member(file)`` a listed file's bytes or None if the archive lacks it.
+
+    Returns ``(file, raw bytes, recording)`` per listed file, validated exactly as
+    :func:`load_folder` does (and the recordings must form one :class:`Dataset`).
+    """
+    raw: dict[str, bytes] = {}
+
+    def source(file: str, k: int) -> bytes:
+        data = member(file)
+        if data is None:
+            raise RecordingError(f"{file!r} is listed but not in the archive",
+                                 file=LABELS_FILE, field=f"[{k}].file")
+        raw[file] = data
+        return data
+
+    recordings = _load_listed(_parse_labels(labels), source)
+    Dataset(tuple(recordings), name=name)  # shared channels and rate, or a clear error
+    return [(r.name, raw[r.name], r) for r in recordings]
+
+
+def _load_listed(entries: list, source_of: Callable[[str, int], Source]) -> list[Recording]:
     checked = []
     seen: dict[str, int] = {}
     for k, entry in enumerate(entries):
@@ -259,18 +289,17 @@ def load_folder(directory: str | Path) -> Dataset:
             raise RecordingError(f"{file!r} is listed twice (also [{seen[file]}])",
                                  file=LABELS_FILE, field=f"[{k}].file")
         seen[file] = k
-        checked.append((file, _entry_path(root, file, k), entry))
-
+        checked.append((file, entry))
     recordings = []
-    for k, (file, path, entry) in enumerate(checked):
+    for k, (file, entry) in enumerate(checked):
         try:
             recordings.append(load_recording(
-                path, file=file, group=entry["group"], events=entry["events"],
+                source_of(file, k), file=file, group=entry["group"], events=entry["events"],
                 sample_rate_hz=entry.get("sample_rate_hz"),
             ))
         except RecordingError as exc:
             raise _relocate(exc, k) from None
-    return Dataset(tuple(recordings), name=root.name)
+    return recordings
 
 
 def _read_labels(path: Path) -> list:
@@ -280,6 +309,10 @@ def _read_labels(path: Path) -> list:
         raise RecordingError("missing: the folder needs a labels.json", file=LABELS_FILE) from None
     except OSError as exc:
         raise RecordingError(f"cannot be read: {exc}", file=LABELS_FILE) from None
+    return _parse_labels(raw)
+
+
+def _parse_labels(raw: bytes) -> list:
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:

@@ -1,4 +1,5 @@
-"""Readers for the recording tables of SPEC §2: CSV and NPZ.
+"""Readers for the recording tables of SPEC §2: CSV and NPZ (Parquet and ROS 2 bags live in
+:mod:`.parquet` and :mod:`.rosbag`; :func:`read_table` dispatches to all of them).
 
 Every reader returns a :class:`Table` (samples, channel names, sample rate, time of the
 first sample) or raises :class:`~core.recordings.model.RecordingError` naming the file and
@@ -45,8 +46,11 @@ TIME_COLUMNS: dict[str, float] = {"t": 1.0, "timestamp": 1e-3}
 RATE_TOLERANCE = 0.01
 #: Largest uncompressed NPZ member read (guards against zip bombs).
 MAX_NPZ_MEMBER_BYTES = 4 << 30
-#: The suffixes :func:`read_table` understands.
-SUFFIXES = (".csv", ".npz")
+#: The suffixes :func:`read_table` understands without a topic (also those of labels.json).
+SUFFIXES = (".csv", ".npz", ".parquet")
+#: The suffixes :func:`read_table` reads as ROS 2 bags: a .mcap or .db3 storage file, or a
+#: .zip of the bag directory (a .zip only when a topic is given).
+BAG_SUFFIXES = (".mcap", ".db3", ".zip")
 
 Source = str | os.PathLike | bytes | bytearray | memoryview | IO[bytes]
 
@@ -87,15 +91,46 @@ class Table:
 # --------------------------------------------------------------------------- dispatch
 
 
-def read_table(source: Source, *, file: str, sample_rate_hz: float | None = None) -> Table:
-    """Read ``source`` as the format named by the suffix of ``file`` (.csv or .npz)."""
+def read_table(
+    source: Source,
+    *,
+    file: str,
+    sample_rate_hz: float | None = None,
+    topic: str | None = None,
+) -> Table:
+    """Read ``source`` as the format named by the suffix of ``file``.
+
+    .csv, .npz and .parquet are tables; .mcap and .db3 are ROS 2 bag storage files and
+    need ``topic`` (without one, the error lists the bag's topics); a .zip is read as a
+    zipped ROS 2 bag directory when ``topic`` is given. A ``topic`` for a table format is
+    refused (``field="topic"``).
+    """
     suffix = Path(str(file)).suffix.lower()
+    if suffix in BAG_SUFFIXES and (topic is not None or suffix != ".zip"):
+        from .rosbag import read_rosbag
+
+        return read_rosbag(source, file=file, topic=topic, sample_rate_hz=sample_rate_hz)
+    if suffix == ".zip":
+        raise RecordingError(
+            "a .zip is read as a ROS 2 bag directory, which needs a topic", file=file,
+            field="topic",
+        )
+    if suffix in SUFFIXES and topic is not None:
+        raise RecordingError(
+            f"a topic applies only to ROS 2 bags ({', '.join(BAG_SUFFIXES)}), not to "
+            f"{suffix} files", file=file, field="topic",
+        )
     if suffix == ".csv":
         return read_csv(source, file=file, sample_rate_hz=sample_rate_hz)
     if suffix == ".npz":
         return read_npz(source, file=file, sample_rate_hz=sample_rate_hz)
+    if suffix == ".parquet":
+        from .parquet import read_parquet
+
+        return read_parquet(source, file=file, sample_rate_hz=sample_rate_hz)
     raise RecordingError(
-        f"unsupported file type {suffix or '(no suffix)'!r}; expected one of {', '.join(SUFFIXES)}",
+        f"unsupported file type {suffix or '(no suffix)'!r}; expected one of "
+        f"{', '.join(SUFFIXES + BAG_SUFFIXES)} (a .zip as a ROS 2 bag with a topic)",
         file=file,
     )
 
@@ -152,6 +187,19 @@ def read_csv(source: Source, *, file: str, sample_rate_hz: float | None = None) 
 
     _check_finite(data, [names[c] for c in channel_cols], t, time_col, names, file)
     channels = tuple(names[c] for c in channel_cols)
+    return _columns_table(data, channels, t, None if t is None else names[time_col], rate, file)
+
+
+def _columns_table(
+    data: np.ndarray,
+    channels: tuple[str, ...],
+    t: np.ndarray | None,
+    time_name: str | None,
+    rate: float | None,
+    file: str,
+) -> Table:
+    """The table of checked columns, its rate from the time column named ``time_name``
+    (one of :data:`TIME_COLUMNS`) or, without one, from the caller's ``rate``."""
     if t is None:
         if rate is None:
             raise RecordingError(
@@ -160,7 +208,6 @@ def read_csv(source: Source, *, file: str, sample_rate_hz: float | None = None) 
                 field="sample_rate_hz",
             )
         return _table(data, channels, rate, 0.0)
-    time_name = names[time_col]
     rate, t0 = time_base(
         t, scale=TIME_COLUMNS[time_name], sample_rate_hz=rate, file=file, column=time_name
     )
@@ -331,6 +378,11 @@ def _shorten(text: str, n: int = 40) -> str:
     return text if len(text) <= n else text[: n - 1] + "…"
 
 
+def _describe(exc: BaseException) -> str:
+    """A library's exception as a short message (its type when it carries none)."""
+    return _shorten(str(exc) or type(exc).__name__, 200)
+
+
 # --------------------------------------------------------------------------- NPZ
 
 
@@ -495,11 +547,14 @@ def time_base(
     file: str,
     column: str | None = None,
     field: str | None = None,
+    what: str | None = None,
 ) -> tuple[float, float]:
     """(sample rate in Hz, t0 in seconds) from a time vector in units of ``scale`` seconds.
 
     Checks that time strictly increases and that every period lies within
     :data:`RATE_TOLERANCE` of the median; the offending sample is reported as ``row``.
+    ``what`` names the times in the rate-disagreement message (default: the time column
+    or array).
     """
     where = {"file": file, "column": column, "field": field}
     n = t.shape[0]
@@ -518,8 +573,7 @@ def time_base(
                 f"time does not strictly increase ({float(t[i + 1])!r} after {float(t[i])!r})",
                 row=i + 2, **where,
             )
-        med = float(np.median(d))
-        off = np.flatnonzero(~(np.abs(d - med) <= RATE_TOLERANCE * med))
+        med, off = irregular_periods(d)
         if off.size:
             i = int(off[0])
             raise RecordingError(
@@ -528,18 +582,41 @@ def time_base(
                 row=i + 2, **where,
             )
         span = float(t[-1] - t[0]) * scale
-        estimate = float(f"{(n - 1) / span:.12g}") if span > 0 else math.inf
+        estimate = nominal_rate(n - 1, span)
     if not (math.isfinite(estimate) and estimate > 0):
         raise RecordingError(f"time column gives no usable sample rate ({estimate} Hz)", **where)
+    what = what or f"time {'column ' + repr(column) if column else 'array'}"
+    return agreed_rate(estimate, sample_rate_hz, file=file, what=what), t0
+
+
+def irregular_periods(d: np.ndarray, tolerance: float = RATE_TOLERANCE) -> tuple[float, np.ndarray]:
+    """(median period, indices of the periods of ``d`` off it by more than ``tolerance``).
+
+    NaN periods count as off. This is the uniform-rate test of :func:`time_base`.
+    """
+    with np.errstate(all="ignore"):
+        med = float(np.median(d))
+        return med, np.flatnonzero(~(np.abs(d - med) <= tolerance * med))
+
+
+def nominal_rate(periods: float, span: float) -> float:
+    """``periods / span`` Hz rounded to 12 significant digits (inf for a span <= 0), so that
+    recordings of one nominal rate get the identical float."""
+    return float(f"{periods / span:.12g}") if span > 0 else math.inf
+
+
+def agreed_rate(estimate: float, sample_rate_hz: float | None, *, file: str, what: str) -> float:
+    """The caller's ``sample_rate_hz`` if it agrees with ``estimate`` (the rate of ``what``,
+    e.g. "time column 't'") within :data:`RATE_TOLERANCE`, ``estimate`` without one."""
     if sample_rate_hz is None:
-        return estimate, t0
+        return estimate
     if abs(estimate - sample_rate_hz) > RATE_TOLERANCE * sample_rate_hz:
         raise RecordingError(
             f"sample_rate_hz {sample_rate_hz:g} disagrees with the {estimate:.6g} Hz of the "
-            f"time {'column ' + repr(column) if column else 'array'}",
+            f"{what}",
             file=file, field="sample_rate_hz",
         )
-    return sample_rate_hz, t0
+    return sample_rate_hz
 
 
 def _check_finite(

@@ -1,0 +1,81 @@
+"""The FastAPI application factory (SPEC §5): routes, problem responses, health."""
+
+from __future__ import annotations
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from sqlalchemy import text
+from starlette.exceptions import HTTPException
+
+from api.db import make_engine, make_sessionmaker
+from api.errors import PROBLEM_JSON, Problem
+from api.settings import ServiceSettings
+from api.storage import ArtifactStore
+
+
+def problem_response(problem: Problem) -> JSONResponse:
+    headers = {"WWW-Authenticate": "Bearer"} if problem.status == 401 else None
+    return JSONResponse(problem.body(), status_code=problem.status, media_type=PROBLEM_JSON,
+                        headers=headers)
+
+
+def _validation_detail(exc: RequestValidationError) -> Problem:
+    errors = exc.errors()
+    first = errors[0] if errors else {}
+    where = ".".join(str(p) for p in first.get("loc", ()) if p != "body")
+    return Problem(f"{where}: {first.get('msg', 'invalid')}" if where else
+                   first.get("msg", "invalid request"), status=422,
+                   title="Unprocessable content", field=where or None,
+                   errors=[{"loc": list(e.get("loc", ())), "msg": e.get("msg")}
+                           for e in errors[:20]])
+
+
+def create_app(settings: ServiceSettings | None = None) -> FastAPI:
+    """The service for ``settings`` (default: from ``TRANSIENT_*`` variables)."""
+    from api.datasets.router import router as datasets
+
+    settings = settings or ServiceSettings()
+    app = FastAPI(title="Transient", version="0.1.0",
+                  description="Training-as-a-service for detectors of contact-force "
+                              "transients (Stolt et al.; Karlsson et al.).")
+    engine = make_engine(settings.effective_database_url)
+    app.state.settings = settings
+    app.state.engine = engine
+    app.state.sessions = make_sessionmaker(engine)
+    app.state.store = ArtifactStore(settings.effective_artifacts_dir)
+
+    @app.exception_handler(Problem)
+    async def _problem(request: Request, exc: Problem) -> JSONResponse:
+        return problem_response(exc)
+
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
+        return problem_response(_validation_detail(exc))
+
+    @app.exception_handler(HTTPException)
+    async def _http(request: Request, exc: HTTPException) -> JSONResponse:
+        return problem_response(Problem(str(exc.detail), status=exc.status_code,
+                                        title=str(exc.detail)))
+
+    @app.get("/healthz", tags=["health"])
+    def healthz() -> dict:
+        """The process is up."""
+        return {"status": "ok"}
+
+    @app.get("/readyz", tags=["health"], responses={503: {"content": {PROBLEM_JSON: {}}}})
+    def readyz() -> JSONResponse:
+        """The database answers and the artifact store is writable."""
+        try:
+            with engine.connect() as connection:
+                connection.execute(text("SELECT 1"))
+            path, handle = app.state.store.new_temp()
+            handle.close()
+            path.unlink()
+        except Exception as exc:  # any failure means not ready
+            return problem_response(Problem(f"not ready: {exc}", status=503,
+                                            title="Service unavailable"))
+        return JSONResponse({"status": "ready"})
+
+    app.include_router(datasets)
+    return app

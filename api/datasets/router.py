@@ -1,0 +1,109 @@
+"""HTTP routes of datasets and recordings (SPEC §5)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Request, Response
+from starlette.concurrency import run_in_threadpool
+
+from api import deps
+from api.uploads.multipart import FormLimits, parse_form
+
+from . import repository, service
+from .schemas import DatasetCreate, DatasetOut, ImportOut, RecordingOut, RecordingPatch
+
+router = APIRouter(prefix="/v1", tags=["datasets"])
+PROBLEM = {"content": {"application/problem+json": {}}}
+ERRORS = {401: PROBLEM, 404: PROBLEM, 413: PROBLEM, 415: PROBLEM, 422: PROBLEM}
+
+
+def limits(request: Request) -> FormLimits:
+    s = request.app.state.settings
+    return FormLimits(max_body_bytes=s.max_upload_bytes, max_parts=s.max_multipart_parts,
+                      max_field_bytes=s.max_field_bytes)
+
+
+@router.post("/datasets", status_code=201, response_model=DatasetOut, responses=ERRORS)
+def create_dataset(body: DatasetCreate, ws: deps.CurrentWorkspace,
+                   db: deps.DbSession):
+    return service.create_dataset(db, ws.id, body)
+
+
+@router.get("/datasets", response_model=list[DatasetOut], responses=ERRORS)
+def list_datasets(ws: deps.CurrentWorkspace, db: deps.DbSession):
+    return repository.datasets(db, ws.id)
+
+
+@router.get("/datasets/{dataset_id}", response_model=DatasetOut, responses=ERRORS)
+def get_dataset(dataset_id: str, ws: deps.CurrentWorkspace,
+                db: deps.DbSession):
+    return repository.dataset(db, ws.id, dataset_id)
+
+
+@router.post("/datasets/{dataset_id}/recordings", status_code=201,
+             response_model=RecordingOut, responses={**ERRORS, 200: {"model": RecordingOut}})
+async def upload_recording(dataset_id: str, request: Request, response: Response,
+                           ws: deps.CurrentWorkspace,
+                           db: deps.DbSession,
+                           store: deps.Store):
+    """Upload one recording (multipart: ``file``, ``group``, ``events`` JSON, ``topic``).
+
+    The same bytes again answer 200 with the existing recording."""
+    dataset = repository.dataset(db, ws.id, dataset_id)
+    db.commit()  # SQLite: release the write lock (BEGIN IMMEDIATE) while the body streams in
+    async with parse_form(request, store=store, file_fields=("file",),
+                          limits=limits(request)) as form:
+        upload = form.files.get("file")
+        if upload is None:
+            raise service.Unprocessable("the multipart field 'file' is required", field="file")
+        # parsing and hashing are CPU and disk work: keep them off the event loop
+        row, created = await run_in_threadpool(service.ingest_upload, db, store, dataset,
+                                               upload, form.fields)
+    if not created:
+        response.status_code = 200
+    return row
+
+
+@router.get("/datasets/{dataset_id}/recordings", response_model=list[RecordingOut],
+            responses=ERRORS)
+def list_recordings(dataset_id: str, ws: deps.CurrentWorkspace,
+                    db: deps.DbSession):
+    repository.dataset(db, ws.id, dataset_id)
+    return repository.recordings(db, ws.id, dataset_id)
+
+
+@router.get("/recordings/{recording_id}", response_model=RecordingOut, responses=ERRORS)
+def get_recording(recording_id: str, ws: deps.CurrentWorkspace,
+                  db: deps.DbSession):
+    return repository.recording(db, ws.id, recording_id)
+
+
+@router.patch("/recordings/{recording_id}", response_model=RecordingOut, responses=ERRORS)
+def relabel_recording(recording_id: str, patch: RecordingPatch,
+                      ws: deps.CurrentWorkspace,
+                      db: deps.DbSession):
+    return service.relabel(db, repository.recording(db, ws.id, recording_id), patch)
+
+
+@router.delete("/recordings/{recording_id}", status_code=204, responses=ERRORS)
+def delete_recording(recording_id: str, ws: deps.CurrentWorkspace,
+                     db: deps.DbSession):
+    db.delete(repository.recording(db, ws.id, recording_id))
+    return Response(status_code=204)
+
+
+
+@router.post("/datasets/{dataset_id}/import", status_code=201, response_model=ImportOut,
+             responses=ERRORS)
+async def import_recordings(dataset_id: str, request: Request, ws: deps.CurrentWorkspace,
+                            db: deps.DbSession, store: deps.Store):
+    """Bulk upload: a zip in the folder format (multipart field ``file``); all or nothing."""
+    dataset = repository.dataset(db, ws.id, dataset_id)
+    db.commit()  # SQLite: release the write lock (BEGIN IMMEDIATE) while the body streams in
+    async with parse_form(request, store=store, file_fields=("file",),
+                          limits=limits(request)) as form:
+        upload = form.files.get("file")
+        if upload is None:
+            raise service.Unprocessable("the multipart field 'file' is required", field="file")
+        rows, created = await run_in_threadpool(service.import_archive, db, store, dataset,
+                                                upload, request.app.state.settings)
+    return {"created": created, "existing": len(rows) - created, "recordings": rows}

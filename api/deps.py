@@ -1,0 +1,46 @@
+"""Request-scoped dependencies: the database session (committed at the request boundary)
+and the caller's workspace from ``Authorization: Bearer <key>``."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Annotated
+
+from fastapi import Depends, Request
+from sqlalchemy.orm import Session
+
+from api.db import Workspace
+from api.errors import Unauthorized
+from api.storage import ArtifactStore
+
+
+def session(request: Request) -> Iterator[Session]:
+    """One session per request: commit when the handler returns, roll back if it raises."""
+    with request.app.state.sessions() as s:
+        try:
+            yield s
+            s.commit()
+        except BaseException:
+            s.rollback()
+            raise
+
+
+def store(request: Request) -> ArtifactStore:
+    return request.app.state.store
+
+
+def workspace(request: Request, db: Annotated[Session, Depends(session)]) -> Workspace:
+    """The caller's workspace; a missing, malformed, unknown or revoked key is one 401."""
+    from api.keys import verify
+
+    header = request.headers.get("authorization", "")
+    scheme, _, key = header.partition(" ")
+    found = verify(db, key.strip()) if scheme.lower() == "bearer" else None
+    if found is None:
+        raise Unauthorized("a valid API key is required: Authorization: Bearer <key>")
+    return found
+
+
+DbSession = Annotated[Session, Depends(session)]
+CurrentWorkspace = Annotated[Workspace, Depends(workspace)]
+Store = Annotated[ArtifactStore, Depends(store)]

@@ -1,0 +1,174 @@
+"""Service settings from ``TRANSIENT_*`` environment variables (SPEC §6).
+
+Embedded mode needs nothing: the data directory (``TRANSIENT_DATA_DIR``, default
+``./transient-data``) holds the SQLite database and the artifacts. Distributed mode sets
+``TRANSIENT_DATABASE_URL`` (PostgreSQL), ``TRANSIENT_BROKER_URL`` (Redis) and
+``TRANSIENT_ARTIFACTS_DIR`` (shared storage).
+
+Command-line options win over the environment: pass them as keyword arguments, e.g.
+``load_settings(data_dir=args.data_dir)``; ``None`` values are ignored there.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from pydantic import Field, ValidationError, field_validator, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+from sqlalchemy.engine import URL, make_url
+from sqlalchemy.exc import ArgumentError
+
+ENV_PREFIX = "TRANSIENT_"
+KiB, MiB, GiB = 1 << 10, 1 << 20, 1 << 30
+
+#: the file name of the embedded SQLite database inside the data directory
+SQLITE_FILE = "transient.db"
+
+
+class SettingsError(ValueError):
+    """Invalid settings, explained in one message naming the ``TRANSIENT_*`` variables."""
+
+
+class ServiceSettings(BaseSettings):
+    """Every setting of the service; read from ``TRANSIENT_<NAME>`` (case-insensitive)."""
+
+    model_config = SettingsConfigDict(
+        env_prefix=ENV_PREFIX, case_sensitive=False, extra="forbid", frozen=True,
+        validate_default=True,
+    )
+
+    data_dir: Path = Path("transient-data")
+    database_url: str | None = None
+    artifacts_dir: Path | None = None
+    broker_url: str | None = None
+
+    max_upload_bytes: int = Field(GiB, gt=0)
+    max_multipart_parts: int = Field(8, gt=0)
+    max_field_bytes: int = Field(MiB, gt=0)
+    zip_max_members: int = Field(10_000, gt=0)
+    zip_max_ratio: float = Field(200.0, ge=1.0)
+    zip_max_bytes: int = Field(4 * GiB, gt=0)
+    max_running_jobs: int = Field(2, gt=0)
+
+    @field_validator("database_url", "broker_url", mode="before")
+    @classmethod
+    def _blank_is_unset(cls, value: Any) -> Any:
+        if isinstance(value, str) and not value.strip():
+            return None
+        return value.strip() if isinstance(value, str) else value
+
+    @field_validator("artifacts_dir", mode="before")
+    @classmethod
+    def _blank_dir_is_unset(cls, value: Any) -> Any:
+        if isinstance(value, str) and not value.strip():
+            return None
+        return value
+
+    @field_validator("data_dir", mode="before")
+    @classmethod
+    def _data_dir_not_blank(cls, value: Any) -> Any:
+        if value is None or (isinstance(value, str) and not value.strip()):
+            raise ValueError("must name a directory (it is created if missing)")
+        return value
+
+    @field_validator("database_url")
+    @classmethod
+    def _supported_database(cls, value: str | None) -> str | None:
+        if value is None:
+            return None
+        return normalise_database_url(value)
+
+    @model_validator(mode="after")
+    def _dirs_are_not_files(self) -> ServiceSettings:
+        for name in ("data_dir", "artifacts_dir"):
+            path = getattr(self, name)
+            if path is not None and path.expanduser().exists() and not path.expanduser().is_dir():
+                raise ValueError(f"{ENV_PREFIX}{name.upper()}={path} exists and is not a directory")
+        return self
+
+    # -- effective values ------------------------------------------------------------------
+
+    @property
+    def data_path(self) -> Path:
+        """The data directory as an absolute path (relative paths are taken from the cwd)."""
+        return self.data_dir.expanduser().resolve()
+
+    @property
+    def sqlite_path(self) -> Path:
+        """Where the embedded database lives when no database URL is set."""
+        return self.data_path / SQLITE_FILE
+
+    @property
+    def effective_database_url(self) -> str:
+        """The configured URL, or the embedded SQLite file ``<data_dir>/transient.db``."""
+        if self.database_url is not None:
+            return self.database_url
+        return URL.create("sqlite", database=str(self.sqlite_path)).render_as_string(
+            hide_password=False)
+
+    @property
+    def effective_artifacts_dir(self) -> Path:
+        """The configured artifacts directory, or ``<data_dir>/artifacts``."""
+        if self.artifacts_dir is not None:
+            return self.artifacts_dir.expanduser().resolve()
+        return self.data_path / "artifacts"
+
+    @property
+    def is_sqlite(self) -> bool:
+        return self.effective_database_url.startswith("sqlite")
+
+    @property
+    def is_embedded(self) -> bool:
+        """No broker: jobs run on the local process pool (SPEC §6)."""
+        return self.broker_url is None
+
+    def ensure_dirs(self) -> None:
+        """Create the data and artifacts directories (and the SQLite file's folder)."""
+        self.effective_artifacts_dir.mkdir(parents=True, exist_ok=True)
+        if self.database_url is None:
+            self.data_path.mkdir(parents=True, exist_ok=True)
+
+
+def normalise_database_url(value: str) -> str:
+    """Check a database URL; ``postgresql://`` and ``postgres://`` get the psycopg 3 driver.
+
+    Only SQLite (``sqlite:///path``) and PostgreSQL through psycopg 3
+    (``postgresql+psycopg://``) are supported.
+    """
+    raw = value.strip()
+    if raw.startswith("postgres://"):  # the Heroku / libpq spelling
+        raw = "postgresql://" + raw[len("postgres://"):]
+    try:
+        url = make_url(raw)
+    except ArgumentError:
+        raise ValueError(
+            f"{value!r} is not a database URL; expected sqlite:///PATH or "
+            "postgresql+psycopg://USER@HOST/DB"
+        ) from None
+    if url.drivername in ("postgresql", "postgresql+psycopg"):
+        url = url.set(drivername="postgresql+psycopg")
+    elif url.drivername not in ("sqlite", "sqlite+pysqlite"):
+        raise ValueError(
+            f"unsupported database {url.drivername!r}; use sqlite:///PATH or "
+            "postgresql+psycopg://USER@HOST/DB (psycopg 3)"
+        )
+    return url.render_as_string(hide_password=False)
+
+
+def load_settings(**overrides: Any) -> ServiceSettings:
+    """Settings from the environment, with non-``None`` ``overrides`` (CLI options) on top.
+
+    Raises :class:`SettingsError` with one line per problem, naming the variable.
+    """
+    given = {k: v for k, v in overrides.items() if v is not None}
+    try:
+        return ServiceSettings(**given)
+    except ValidationError as exc:
+        lines = []
+        for err in exc.errors():
+            field = ".".join(str(p) for p in err["loc"]) or "settings"
+            name = f"{ENV_PREFIX}{field.upper()}" if err["loc"] else "settings"
+            message = err["msg"].removeprefix("Value error, ")
+            lines.append(f"{name}: {message}")
+        raise SettingsError("invalid settings: " + "; ".join(lines)) from None
