@@ -88,3 +88,32 @@ def plot_aligned(dataset: Dataset, label: str, path: str | Path, *, dpi: int = 1
 def _group_colours(n: int) -> list:
     cmap = colormaps["tab20" if n > 10 else "tab10"]
     return [cmap(k % cmap.N) for k in range(n)]
+
+
+def recording_figure(data: np.ndarray, channels, sample_rate_hz: float, events,
+                     title: str = "") -> Figure:
+    """One recording: a panel per channel over time, every event a labelled vertical line.
+
+    ``events`` are ``(label, index)`` pairs.
+    """
+    n = len(channels)
+    fig = Figure(figsize=(9, 1.3 + 1.2 * n), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
+    t = np.arange(data.shape[0]) / sample_rate_hz
+    labels = sorted({label for label, _ in events})
+    colour = dict(zip(labels, colormaps["tab10"].colors, strict=False))
+    for k, (ax, name) in enumerate(zip(axes, channels, strict=True)):
+        ax.plot(t, data[:, k], lw=0.8, color="0.2")
+        unit = channel_unit(name)
+        ax.set_ylabel(f"{name} [{unit}]" if unit else name)
+        ax.grid(alpha=0.3)
+        for label, index in events:
+            ax.axvline(index / sample_rate_hz, color=colour[label], lw=1.2, ls="--",
+                       label=label if k == 0 else None)
+    if labels:
+        axes[0].legend(loc="upper left", fontsize="small", title="events")
+    axes[-1].set_xlabel("time [s]")
+    if title:
+        fig.suptitle(title)
+    return fig

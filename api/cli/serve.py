@@ -35,9 +35,11 @@ def write_key_file(path: Path, key: str) -> None:
 
 def prepare(settings, console: Console) -> None:
     """Upgrade the database and, on the first start, create the default workspace's key."""
+    from api.datasets.service import referenced_blobs
     from api.db import make_engine, make_sessionmaker, transaction
     from api.db.migrate import upgrade
     from api.keys import ensure_default_workspace
+    from api.storage import ArtifactStore
 
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     engine = make_engine(settings.effective_database_url)
@@ -46,6 +48,11 @@ def prepare(settings, console: Console) -> None:
         with transaction(make_sessionmaker(engine)) as session:
             workspace, key = ensure_default_workspace(session)
             name = workspace.name
+            referenced = referenced_blobs(session)
+        # files a crash left between storing and committing; young ones may be in flight
+        removed = ArtifactStore(settings.effective_artifacts_dir).sweep(referenced)
+        if removed:
+            console.print(f"swept {len(removed)} unreferenced artifact(s)")
     finally:
         engine.dispose()
     if key is not None:

@@ -107,3 +107,12 @@ async def import_recordings(dataset_id: str, request: Request, ws: deps.CurrentW
         rows, created = await run_in_threadpool(service.import_archive, db, store, dataset,
                                                 upload, request.app.state.settings)
     return {"created": created, "existing": len(rows) - created, "recordings": rows}
+
+
+@router.get("/recordings/{recording_id}/plot", responses={
+    **ERRORS, 200: {"content": {"image/png": {}}, "description": "the channels and events"}})
+def plot_recording(recording_id: str, ws: deps.CurrentWorkspace, db: deps.DbSession,
+                   store: deps.Store) -> Response:
+    """A PNG of the recording's channels over time with its events marked."""
+    row = repository.recording(db, ws.id, recording_id)
+    return Response(service.plot_png(store, row), media_type="image/png")

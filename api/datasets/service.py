@@ -198,3 +198,23 @@ def import_archive(session: Session, store: ArtifactStore, dataset: Dataset,
                                   store_raw=lambda raw=raw: store.put_bytes(raw)))
         created += 1
     return rows, created
+
+
+def plot_png(store: ArtifactStore, row: Recording) -> bytes:
+    """The recording's channels and events as a PNG (from its normalised array)."""
+    from core.plots import recording_figure
+    from core.report import figure_png
+
+    with store.open(row.array_sha256) as handle:
+        data = np.load(handle, allow_pickle=False)
+    events = [(e["label"], e["index"]) for e in row.events]
+    title = f"{row.original_name or row.id} · group {row.group}"
+    return figure_png(recording_figure(data, row.channels, row.sample_rate_hz, events, title))
+
+
+def referenced_blobs(session: Session) -> set[str]:
+    """Every content address a row still refers to (what the sweeper must keep)."""
+    from sqlalchemy import select
+
+    return {sha for pair in session.execute(select(Recording.sha256, Recording.array_sha256))
+            for sha in pair}

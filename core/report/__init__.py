@@ -8,6 +8,7 @@ page), ``_html`` (escaping, tables), ``_search_figures``, ``_svm_figures``, ``_r
 ``_tables``, ``_common``.
 """
 
+from ._common import figure_png
 from ._render import render_report
 
-__all__ = ["render_report"]
+__all__ = ["figure_png", "render_report"]

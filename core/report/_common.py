@@ -132,15 +132,20 @@ def new_figure(width: float, height: float) -> Figure:
     return fig
 
 
-def png_data_uri(fig: Figure, dpi: int = DPI) -> str:
-    """The figure as a ``data:image/png;base64,…`` URI; the figure is cleared afterwards."""
+def figure_png(fig: Figure, dpi: int = DPI) -> bytes:
+    """The figure as compact PNG bytes (user text escaped); the figure is cleared after."""
     buffer = io.BytesIO()
     try:
         escape_figure_text(fig)
         fig.savefig(buffer, format="png", dpi=dpi)
     finally:
         fig.clear()
-    return "data:image/png;base64," + base64.b64encode(palette_png(buffer.getvalue())).decode()
+    return palette_png(buffer.getvalue())
+
+
+def png_data_uri(fig: Figure, dpi: int = DPI) -> str:
+    """The figure as a ``data:image/png;base64,…`` URI; the figure is cleared afterwards."""
+    return "data:image/png;base64," + base64.b64encode(figure_png(fig, dpi)).decode()
 
 
 def palette_png(png: bytes, colours: int = 256) -> bytes:

@@ -160,3 +160,27 @@ def clean_env(monkeypatch) -> dict[str, str]:
         if name.upper().startswith("TRANSIENT_"):
             monkeypatch.delenv(name)
     return dict(os.environ)
+
+
+@pytest.fixture
+def service(database_url, tmp_path):
+    """A migrated database, the app, and two workspaces with their keys (a, b)."""
+    from fastapi.testclient import TestClient
+
+    from api.app import create_app
+    from api.db import make_sessionmaker, transaction
+    from api.db.migrate import upgrade
+    from api.keys import create_workspace_with_key
+    from api.settings import ServiceSettings
+
+    upgrade(database_url)
+    settings = ServiceSettings(data_dir=tmp_path, database_url=database_url,
+                               max_upload_bytes=2_000_000)
+    app = create_app(settings)
+    with transaction(make_sessionmaker(app.state.engine)) as s:
+        _, key_a = create_workspace_with_key(s, "alpha")
+        _, key_b = create_workspace_with_key(s, "beta")
+    client = TestClient(app)
+    yield app, client, {"Authorization": f"Bearer {key_a}"}, {"Authorization": f"Bearer {key_b}"}
+    client.close()
+    app.state.engine.dispose()

@@ -7,57 +7,9 @@ import json
 
 import numpy as np
 import pytest
-from fastapi.testclient import TestClient
-from sqlalchemy import func, select
 
-from api.app import create_app
-from api.db import Recording, make_engine, make_sessionmaker, transaction
-from api.db.migrate import upgrade
-from api.keys import create_workspace_with_key
-from api.settings import ServiceSettings
-
-HEADER = "t,Fx,Fy,Fz\n"
-
-
-def csv_bytes(n: int = 200, *, seed: int = 0, rate: float = 250.0) -> bytes:
-    rng = np.random.default_rng(seed)
-    rows = [f"{k / rate:.6f},{a:.6f},{b:.6f},{c:.6f}" for k, (a, b, c) in
-            enumerate(rng.normal(size=(n, 3)))]
-    return (HEADER + "\n".join(rows) + "\n").encode()
-
-
-@pytest.fixture
-def service(database_url, tmp_path):
-    """A migrated database, the app, and two workspaces with their keys."""
-    upgrade(database_url)
-    settings = ServiceSettings(data_dir=tmp_path, database_url=database_url,
-                               max_upload_bytes=2_000_000)
-    app = create_app(settings)
-    with transaction(make_sessionmaker(app.state.engine)) as s:
-        _, key_a = create_workspace_with_key(s, "alpha")
-        _, key_b = create_workspace_with_key(s, "beta")
-    client = TestClient(app)
-    yield app, client, {"Authorization": f"Bearer {key_a}"}, {"Authorization": f"Bearer {key_b}"}
-    client.close()
-    app.state.engine.dispose()
-
-
-def upload(client, auth, dataset_id, body: bytes, *, name="part01_rec1.csv", group="part01",
-           events='[{"label": "snap", "index": 120}]', extra=None):
-    data = {"group": group, "events": events, **(extra or {})}
-    return client.post(f"/v1/datasets/{dataset_id}/recordings", headers=auth, data=data,
-                       files={"file": (name, io.BytesIO(body), "application/octet-stream")})
-
-
-def counts(app) -> tuple[int, int]:
-    """(recording rows, stored blobs) — what bad input must not change."""
-    engine = make_engine(app.state.settings.effective_database_url)
-    with engine.connect() as c:
-        rows = c.scalar(select(func.count()).select_from(Recording))
-    engine.dispose()
-    root = app.state.store.root
-    blobs = sum(1 for p in root.glob("??/*") if p.is_file())
-    return rows, blobs
+from api.db import make_sessionmaker, transaction
+from tests.api.helpers import HEADER, counts, csv_bytes, upload
 
 
 def test_upload_list_get_relabel_delete_and_idempotent_reupload(service):
@@ -192,3 +144,30 @@ def test_openapi_documents_every_route(service):
     assert client.get("/healthz").json() == {"status": "ok"}
     assert client.get("/readyz").json() == {"status": "ready"}
     assert json.dumps(spec)  # serialisable
+
+
+def test_the_plot_is_a_png_of_the_channels_and_is_workspace_scoped(service):
+    _, client, auth, other = service
+    ds = client.post("/v1/datasets", headers=auth, json={"name": "p"}).json()["id"]
+    rec = upload(client, auth, ds, csv_bytes()).json()["id"]
+    plot = client.get(f"/v1/recordings/{rec}/plot", headers=auth)
+    assert plot.status_code == 200 and plot.headers["content-type"] == "image/png"
+    assert plot.content.startswith(b"\x89PNG\r\n\x1a\n") and len(plot.content) > 5_000
+    assert client.get(f"/v1/recordings/{rec}/plot", headers=other).status_code == 404
+
+
+def test_too_many_multipart_parts_are_refused_before_anything_is_stored(service):
+    app, client, auth, _ = service
+    ds = client.post("/v1/datasets", headers=auth, json={"name": "m"}).json()["id"]
+    before = counts(app)
+    fields = {f"f{k}": "x" for k in range(50)}
+    response = upload(client, auth, ds, csv_bytes(), extra=fields)
+    assert response.status_code == 413, response.text
+    assert response.headers["content-type"].startswith("application/problem+json")
+    malformed = client.post(f"/v1/datasets/{ds}/recordings", headers={
+        **auth, "Content-Type": "multipart/form-data"}, content=b"--x\r\n")
+    assert malformed.status_code == 400
+    not_multipart = client.post(f"/v1/datasets/{ds}/recordings", headers={
+        **auth, "Content-Type": "application/json"}, content=b"{}")
+    assert not_multipart.status_code == 415
+    assert counts(app) == before and not any(app.state.store.tmp_dir.iterdir())

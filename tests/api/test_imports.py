@@ -13,7 +13,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from core.recordings import write_folder
 from core.simulation import simulate
-from tests.api.test_datasets import counts, service  # noqa: F401 - the shared fixture
+from tests.api.helpers import counts
 
 WRENCH = "geometry_msgs/msg/WrenchStamped"
 
@@ -40,7 +40,7 @@ def post_zip(client, auth, ds, body):
                        files={"file": ("bulk.zip", io.BytesIO(body), "application/zip")})
 
 
-def test_a_folder_zip_imports_all_recordings_once(service, tmp_path):  # noqa: F811
+def test_a_folder_zip_imports_all_recordings_once(service, tmp_path):
     app, client, auth, _ = service
     ds = client.post("/v1/datasets", headers=auth, json={"name": "bulk"}).json()["id"]
     body = folder_zip(tmp_path)
@@ -66,7 +66,7 @@ def _missing_file(labels):
     ("listed file missing", _missing_file, (), 422, {"field": "[4].file"}),
     ("traversal name", None, (("../evil.csv", "x"),), 422, {}),
 ], ids=["index", "missing", "traversal"])
-def test_bad_archives_are_refused_whole(service, tmp_path, case, mutate, extra, status,  # noqa: F811
+def test_bad_archives_are_refused_whole(service, tmp_path, case, mutate, extra, status,
                                         where):
     app, client, auth, _ = service
     ds = client.post("/v1/datasets", headers=auth, json={"name": "bulk"}).json()["id"]
@@ -97,7 +97,7 @@ def bag_mcap(tmp_path, values: np.ndarray) -> bytes:
     return storage.read_bytes()
 
 
-def test_a_ros2_bag_uploads_with_its_wrench_channels_and_values(service, tmp_path):  # noqa: F811
+def test_a_ros2_bag_uploads_with_its_wrench_channels_and_values(service, tmp_path):
     app, client, auth, _ = service
     values = np.random.default_rng(8).normal(size=(120, 6))
     ds = client.post("/v1/datasets", headers=auth, json={"name": "bag"}).json()["id"]
@@ -125,3 +125,41 @@ def _array_sha(app, recording_id: str) -> str:
 
     with make_sessionmaker(app.state.engine)() as s:
         return s.get(Recording, recording_id).array_sha256
+
+
+def symlink_zip() -> bytes:
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as z:
+        info = zipfile.ZipInfo("labels.json")
+        info.external_attr = (0o120777 << 16)  # a symlink member
+        z.writestr(info, "/etc/passwd")
+    return buffer.getvalue()
+
+
+def bomb_zip() -> bytes:
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("labels.json", "[]")
+        z.writestr("a.csv", b"0" * 50_000_000)  # ratio ≈ 1000 : 1
+    return buffer.getvalue()
+
+
+def many_members_zip(n: int) -> bytes:
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as z:
+        for k in range(n):
+            z.writestr(f"m{k}.csv", "")
+    return buffer.getvalue()
+
+
+@pytest.mark.parametrize(("body", "status"), [
+    (symlink_zip(), 422), (bomb_zip(), 413), (many_members_zip(10_001), 413),
+    (b"not a zip at all", 422)], ids=["symlink", "bomb", "members", "garbage"])
+def test_hostile_archives_get_a_problem_and_change_nothing(service, body, status):
+    app, client, auth, _ = service
+    ds = client.post("/v1/datasets", headers=auth, json={"name": "z"}).json()["id"]
+    before = counts(app)
+    response = post_zip(client, auth, ds, body)
+    assert response.status_code == status, response.text
+    assert response.headers["content-type"].startswith("application/problem+json")
+    assert counts(app) == before and not any(app.state.store.tmp_dir.iterdir())

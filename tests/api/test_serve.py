@@ -3,54 +3,14 @@
 from __future__ import annotations
 
 import io
-import signal
-import socket
 import stat
-import subprocess
-import sys
-import time
-from pathlib import Path
 
 import httpx
 import pytest
 
 from core.recordings import write_folder
 from core.simulation import simulate
-
-TRANSIENT = str(Path(sys.executable).with_name("transient"))
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def start(data_dir: Path, port: int) -> subprocess.Popen:
-    process = subprocess.Popen([TRANSIENT, "serve", "--port", str(port), "--data-dir",
-                                str(data_dir)], stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        if process.poll() is not None:
-            raise AssertionError(f"serve exited: {process.stderr.read()}")
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/healthz", timeout=1).status_code == 200:
-                return process
-        except httpx.TransportError:
-            time.sleep(0.2)
-    process.kill()
-    raise AssertionError("serve did not come up within 60 s")
-
-
-def stop(process: subprocess.Popen) -> str:
-    process.send_signal(signal.SIGTERM)
-    try:
-        _, err = process.communicate(timeout=20)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        _, err = process.communicate()
-    return err
+from tests.api.helpers import free_port, start, stop
 
 
 @pytest.fixture
