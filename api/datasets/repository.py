@@ -14,7 +14,7 @@ def dataset(session: Session, workspace_id: str, dataset_id: str) -> Dataset:
     found = session.scalar(select(Dataset).where(Dataset.id == dataset_id,
                                                  Dataset.workspace_id == workspace_id))
     if found is None:
-        raise NotFound(f"no dataset {dataset_id}")
+        raise NotFound("no such dataset in this workspace")
     return found
 
 
@@ -32,7 +32,7 @@ def recording(session: Session, workspace_id: str, recording_id: str) -> Recordi
     found = session.scalar(select(Recording).where(Recording.id == recording_id,
                                                    Recording.workspace_id == workspace_id))
     if found is None:
-        raise NotFound(f"no recording {recording_id}")
+        raise NotFound("no such recording in this workspace")
     return found
 
 

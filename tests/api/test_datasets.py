@@ -125,8 +125,7 @@ def test_another_workspaces_objects_answer_404_like_nonexistent_ones(service):
                                          **kwargs)
         assert theirs.status_code == nobody.status_code == 404, route
         assert theirs.json()["title"] == nobody.json()["title"]
-        assert theirs.content.replace(ds.encode(), b"X").replace(rec.encode(), b"X") == \
-            nobody.content.replace(ghost.encode(), b"X")
+        assert theirs.content == nobody.content  # byte for byte: nothing leaks
     foreign = upload(client, other, ds, csv_bytes(seed=5))
     assert foreign.status_code == 404
     assert client.get("/v1/datasets", headers=other).json() == []
