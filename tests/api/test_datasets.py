@@ -128,6 +128,10 @@ def test_another_workspaces_objects_answer_404_like_nonexistent_ones(service):
         assert theirs.content == nobody.content  # byte for byte: nothing leaks
     foreign = upload(client, other, ds, csv_bytes(seed=5))
     assert foreign.status_code == 404
+    foreign_import = client.post(f"/v1/datasets/{ds}/import", headers=other,
+                                 files={"file": ("a.zip", io.BytesIO(b"PK"), "application/zip")})
+    assert foreign_import.status_code == 404
+    assert foreign.content == foreign_import.content
     assert client.get("/v1/datasets", headers=other).json() == []
     # and the owner still sees everything intact
     assert client.get(f"/v1/recordings/{rec}", headers=auth).status_code == 200
