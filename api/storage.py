@@ -133,9 +133,10 @@ class ArtifactStore:
     def commit_temp(self, temp_path: Path | str, sha256: str, size: int | None = None) -> Blob:
         """Move a finished temp file (hashed by the caller, e.g. the multipart parser) into place.
 
-        The file is fsynced, renamed to its content address (or dropped if that blob
-        already exists) and the directory fsynced. ``temp_path`` must lie in ``tmp/``.
-        Blocking: from async code call it through ``anyio.to_thread.run_sync``.
+        The file is fsynced, renamed to its content address and the directory fsynced;
+        if that blob already exists the file is dropped (unsynced: it is not kept).
+        ``temp_path`` must lie in ``tmp/``. Blocking: from async code call it through
+        ``anyio.to_thread.run_sync``.
         """
         sha256 = check_sha256(sha256)
         temp = Path(temp_path)
@@ -144,6 +145,11 @@ class ArtifactStore:
         actual = temp.stat().st_size
         if size is not None and actual != size:
             raise ValueError(f"{temp} holds {actual} bytes, expected {size}")
+        dest = self.path_of(sha256)
+        with self._locked(fcntl.LOCK_SH):
+            if self._refresh(dest):
+                _unlink_quietly(temp)
+                return Blob(sha256, actual, dest)
         fd = os.open(temp, os.O_RDONLY)
         try:
             os.fsync(fd)

@@ -6,12 +6,17 @@ Writes a ~``--size-mb`` MB CSV (header ``t,Fx,Fy,Fz,Tx,Ty,Tz``, a 250 Hz time co
 random floats printed with full precision) in a temp dir, starts ``transient serve`` on a
 free port with that temp dir as its data directory, and uploads the file ``--runs``
 times as multipart (``file``, ``group``, ``events = []``), streamed from disk by httpx,
-each time into a new dataset so the content is ingested, not deduplicated.
+each time into a new dataset and with one value of the last row changed (same size), so
+every upload is new content, ingested and stored, not deduplicated. The first
+``--warmup`` uploads are not timed into the median (the first is reported as the cold
+case).
 
-Measured per run: the wall time of the upload request, and the server's peak RSS
-(``VmHWM`` of /proc/<pid>/status) over its RSS just before the request. The high-water
-mark is reset before each run by writing ``5`` to /proc/<pid>/clear_refs; where that is
-not permitted every run gets a fresh server process. The peer is
+Measured per upload: the wall time of the request, and the server's peak RSS (``VmHWM``
+of /proc/<pid>/status), reported over the server's idle RSS (read after start-up, before
+any upload; memory its allocators keep from an earlier upload counts against it) and
+over the RSS just before the request. The high-water mark is reset before each upload
+by writing ``5`` to /proc/<pid>/clear_refs; where that is not permitted every upload
+gets a fresh server process. The peer is
 ``core.recordings.read_csv`` on the same file in this process (the parse alone, no HTTP,
 no hashing, no store). MB are 10⁶ bytes; the memory multiple is over the file size.
 """
@@ -31,7 +36,7 @@ from pathlib import Path
 
 import httpx
 import numpy as np
-from _common import median_seconds
+from _common import machine, median_seconds
 
 from core.recordings import read_csv
 
@@ -41,8 +46,12 @@ MB = 1_000_000
 TRANSIENT = Path(sys.executable).with_name("transient")
 
 
-def write_csv(path: Path, size_bytes: int, seed: int = 0) -> int:
-    """A CSV of at least ``size_bytes``; returns its number of data rows."""
+def write_csv(path: Path, size_bytes: int, seed: int = 0) -> tuple[int, int]:
+    """A CSV of at least ``size_bytes``: (data rows, offset of the last row's Tz digits).
+
+    The last row's Tz is ``0.000000``; :func:`stamp` rewrites its six digits in place,
+    so every upload has new content (a new raw blob and a new array) of the same size.
+    """
     rng = np.random.default_rng(seed)
     rows, block = 0, 20_000
     with path.open("w", newline="") as out:
@@ -53,7 +62,17 @@ def write_csv(path: Path, size_bytes: int, seed: int = 0) -> int:
             out.write("".join(f"{ti!r},{','.join(map(repr, v))}\n"
                               for ti, v in zip(t, values, strict=True)))
             rows += block
-    return rows
+        out.write(f"{rows / RATE_HZ!r},{','.join(map(repr, rng.standard_normal(5).tolist()))},")
+        offset = out.tell() + len("0.")
+        out.write("0.000000\n")
+    return rows + 1, offset
+
+
+def stamp(path: Path, offset: int, k: int) -> None:
+    """Make the file's content unique to upload ``k`` (one value, same length)."""
+    with path.open("r+b") as f:
+        f.seek(offset)
+        f.write(f"{k % 1_000_000:06d}".encode())
 
 
 def free_port() -> int:
@@ -104,6 +123,8 @@ class Server:
             if time.monotonic() > deadline:
                 raise RuntimeError("transient serve did not become ready in 60 s")
             time.sleep(0.2)
+        time.sleep(0.5)  # let start-up settle before the idle RSS is read
+        self.idle_rss = proc_status(self.proc.pid)["VmRSS"]
         key = (data_dir / "api-key").read_text().strip()
         self.client = httpx.Client(base_url=base, timeout=600,
                                    headers={"Authorization": f"Bearer {key}"})
@@ -149,41 +170,42 @@ def measured_upload(server: Server, path: Path, *, reset: bool) -> dict[str, flo
     row = server.upload(dataset_id, path)
     seconds = time.perf_counter() - start
     after = proc_status(server.pid)
-    peak = after["VmHWM"]
-    return {"seconds": seconds, "rss_before": before["VmRSS"], "peak": peak,
-            "growth": peak - before["VmRSS"], "n_samples": row["n_samples"]}
+    return {"seconds": seconds, "rss_before": before["VmRSS"], "peak": after["VmHWM"],
+            "idle": server.idle_rss, "n_samples": row["n_samples"], "sha256": row["sha256"]}
 
 
-def run_uploads(root: Path, path: Path, runs: int, warmup: int) -> tuple[list[dict], str]:
-    """``runs`` measured uploads (after ``warmup`` untimed ones), one server if VmHWM can
-    be reset, else a fresh server (and data dir) per run."""
+def run_uploads(root: Path, path: Path, offset: int, runs: int,
+                warmup: int) -> tuple[list[dict], str]:
+    """``warmup`` + ``runs`` uploads, each measured (the first one in a fresh server is
+    the cold case), on one server if VmHWM can be reset, else a fresh server (and data
+    dir) per upload."""
     server = Server(root / "data-0")
     try:
         if reset_hwm(server.pid):
-            for _ in range(warmup):
-                server.upload(server.new_dataset(), path)
-            return [measured_upload(server, path, reset=True) for _ in range(runs)], \
-                "one server, VmHWM reset per run (clear_refs)"
+            results = []
+            for k in range(warmup + runs):
+                stamp(path, offset, k + 1)
+                results.append(measured_upload(server, path, reset=True))
+            return results, "one server, VmHWM reset per upload"
     finally:
         server.close()
     results = []
-    for k in range(runs):
+    for k in range(warmup + runs):
         server = Server(root / f"data-{k + 1}")
+        stamp(path, offset, k + 1)
         try:
             results.append(measured_upload(server, path, reset=False))
         finally:
             server.close()
-    return results, "a fresh server per run (clear_refs not permitted)"
+    return results, "a fresh server per upload (clear_refs not permitted)"
 
 
 def main() -> None:
-    from _common import machine
-
     parser = argparse.ArgumentParser()
     parser.add_argument("--size-mb", type=float, default=100)
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--warmup", type=int, default=1,
-                        help="untimed uploads before the measured ones (one-server mode)")
+                        help="uploads before the timed ones (memory is measured for all)")
     args = parser.parse_args()
     if args.runs < 1:
         parser.error("--runs must be ≥ 1")
@@ -191,35 +213,44 @@ def main() -> None:
     root = Path(tempfile.mkdtemp(prefix="transient-bench-ingest-"))
     try:
         path = root / "ingest.csv"
-        n_rows = write_csv(path, int(args.size_mb * MB))
+        n_rows, offset = write_csv(path, int(args.size_mb * MB))
         size = path.stat().st_size
-        uploads, mode = run_uploads(root, path, args.runs, args.warmup)
+        uploads, mode = run_uploads(root, path, offset, args.runs, args.warmup)
         assert all(u["n_samples"] == n_rows for u in uploads), "server read a different count"
-        t_upload = statistics.median(u["seconds"] for u in uploads)
-        growth = statistics.median(u["growth"] for u in uploads)
-        peak = max(u["peak"] for u in uploads)
-        idle = min(u["rss_before"] for u in uploads)
+        assert len({u["sha256"] for u in uploads}) == len(uploads), "an upload was deduplicated"
+        timed = uploads[args.warmup:]
+        t_upload = statistics.median(u["seconds"] for u in timed)
         t_read = median_seconds(lambda: read_csv(path, file=path.name), runs=args.runs)
+        over_idle = max(u["peak"] - u["idle"] for u in uploads)
+        over_before = statistics.median(u["peak"] - u["rss_before"] for u in uploads)
+        first = uploads[0]
 
         command = " ".join(["benchmarks/bench_ingest.py", *sys.argv[1:]])
         print(f"command: `.venv/bin/python {command}`\n")
         print(f"machine: {machine()}\n")
-        print(f"file: {size / MB:.1f} MB, {n_rows} rows × 7 columns ({HEADER}), "
-              f"{RATE_HZ} Hz; memory: {mode}\n")
-        print("| measure | runs | median | MB/s |")
+        print(f"file: {size / MB:.1f} MB ({size} bytes), {n_rows} rows × 7 columns "
+              f"({HEADER}), {RATE_HZ} Hz; memory: {mode}; "
+              f"server idle RSS {first['idle'] / MB:.0f} MB\n")
+        print("| measure | runs | median / value | MB/s or × file |")
         print("|---|---|---|---|")
-        print(f"| upload `POST /v1/datasets/{{id}}/recordings` (wall) | {len(uploads)} | "
-              f"{t_upload:.2f} s | {size / MB / t_upload:.0f} |")
+        print(f"| upload `POST /v1/datasets/{{id}}/recordings`, wall | {len(timed)} "
+              f"(+{args.warmup} warm-up) | {t_upload:.2f} s | {size / MB / t_upload:.0f} MB/s |")
+        print(f"| first (cold) upload, wall | 1 | {first['seconds']:.2f} s | "
+              f"{size / MB / first['seconds']:.0f} MB/s |")
         print(f"| `core.recordings.read_csv` in process (peer) | {args.runs} | "
-              f"{t_read:.2f} s | {size / MB / t_read:.0f} |")
-        print(f"| HTTP + hashing + store overhead | — | {t_upload - t_read:.2f} s | — |")
-        print(f"| server peak RSS growth during upload | {len(uploads)} | "
-              f"{growth / MB:.0f} MB = {growth / size:.2f}× file | — |")
-        print(f"| server absolute peak RSS (max) / RSS before upload (min) | {len(uploads)} "
-              f"| {peak / MB:.0f} MB / {idle / MB:.0f} MB | — |")
-        per_run = ", ".join(f"{u['seconds']:.2f} s / +{u['growth'] / MB:.0f} MB"
+              f"{t_read:.2f} s | {size / MB / t_read:.0f} MB/s |")
+        print(f"| HTTP + hashing + store, i.e. upload − read_csv | — | "
+              f"{t_upload - t_read:.2f} s | — |")
+        print(f"| server peak RSS − idle RSS (max over uploads) | {len(uploads)} | "
+              f"{over_idle / MB:.0f} MB | {over_idle / size:.2f}× |")
+        print(f"| server peak RSS − RSS just before the upload | {len(uploads)} | "
+              f"{over_before / MB:.0f} MB | {over_before / size:.2f}× |")
+        print(f"| server absolute peak RSS (max) | {len(uploads)} | "
+              f"{max(u['peak'] for u in uploads) / MB:.0f} MB | — |")
+        per_run = ", ".join(f"{u['seconds']:.2f} s / {u['rss_before'] / MB:.0f}→"
+                            f"{u['peak'] / MB:.0f} MB"
                             for u in uploads)
-        print(f"\nper run (wall / peak RSS growth): {per_run}")
+        print(f"\nper upload (wall / RSS before→peak), warm-up first: {per_run}")
     finally:
         shutil.rmtree(root, ignore_errors=True)
 

@@ -9,7 +9,6 @@ commit leaves only unreferenced blobs for the sweeper.
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 from pathlib import PurePosixPath
 
@@ -18,7 +17,7 @@ from sqlalchemy.orm import Session
 
 from api.db import Dataset, Recording
 from api.errors import Conflict, Unprocessable, UnsupportedMediaType
-from api.storage import ArtifactStore
+from api.storage import ArtifactStore, Blob
 from api.uploads.multipart import UploadedFile
 from api.uploads.zipimport import open_zip_safely
 from core.recordings import LABELS_FILE, RecordingError, load_recording
@@ -102,10 +101,19 @@ def check_against(dataset: Dataset, rec: CoreRecording, name: str) -> None:
                             f"{dataset.sample_rate_hz} Hz", file=name, field="sample_rate_hz")
 
 
-def array_bytes(rec: CoreRecording) -> bytes:
-    buffer = io.BytesIO()
-    np.save(buffer, np.ascontiguousarray(rec.data), allow_pickle=False)
-    return buffer.getvalue()
+def put_array(store: ArtifactStore, rec: CoreRecording) -> Blob:
+    """Store the recording's array as .npy (``np.save``), written straight into a temp
+    file of the store and hashed from there: no in-memory copy of the array."""
+    temp, out = store.new_temp()
+    try:
+        with out:
+            np.save(out, np.ascontiguousarray(rec.data), allow_pickle=False)
+        with temp.open("rb") as saved:
+            sha256 = hashlib.file_digest(saved, "sha256").hexdigest()
+        return store.commit_temp(temp, sha256)
+    except BaseException:
+        temp.unlink(missing_ok=True)
+        raise
 
 
 def add_recording(session: Session, store: ArtifactStore, dataset: Dataset,
@@ -113,7 +121,7 @@ def add_recording(session: Session, store: ArtifactStore, dataset: Dataset,
                   store_raw) -> Recording:
     """Store the raw bytes (``store_raw()``) and the array, then add the row."""
     store_raw()
-    array = store.put_bytes(array_bytes(rec))
+    array = put_array(store, rec)
     if dataset.channels is None:
         dataset.channels = list(rec.channels)
     if dataset.sample_rate_hz is None:

@@ -143,11 +143,21 @@ def read_csv(source: Source, *, file: str, sample_rate_hz: float | None = None) 
 
     ``source`` is a path, bytes or a binary file object. The fast path parses with
     pyarrow (multi-threaded, every column float64); when pyarrow refuses the file, a
-    slow precise pass with the ``csv`` module finds the first bad row and column.
+    slow precise pass with the ``csv`` module finds the first bad row and column. A path
+    is streamed to pyarrow block by block, never held in memory whole.
     """
     rate = check_sample_rate(sample_rate_hz, file=file)
-    buf = _read_source(source, file)
-    view = memoryview(buf)
+    if isinstance(source, str | os.PathLike):
+        try:
+            handle = pa.OSFile(os.fspath(source), "r")
+        except (OSError, pa.ArrowException) as exc:
+            raise RecordingError(f"cannot be read: {exc}", file=file) from None
+        with handle:
+            return _read_csv(_FileView(handle, file), rate, file)
+    return _read_csv(memoryview(_read_source(source, file)), rate, file)
+
+
+def _read_csv(view: memoryview | _FileView, rate: float | None, file: str) -> Table:
     end = _content_end(view)
     if end == 0:
         raise RecordingError("file is empty", file=file)
@@ -161,8 +171,10 @@ def read_csv(source: Source, *, file: str, sample_rate_hz: float | None = None) 
     try:
         if bytes(view[body_start : body_start + 3]) == b"\xef\xbb\xbf":
             raise ValueError("byte order mark inside the file")  # pyarrow would skip it
+        body = (view.stream(body_start, end) if isinstance(view, _FileView)
+                else pa.BufferReader(pa.py_buffer(view[body_start:end])))
         table = pacsv.read_csv(
-            pa.BufferReader(buf.slice(body_start, end - body_start)),
+            body,
             read_options=pacsv.ReadOptions(column_names=keys, use_threads=True),
             parse_options=pacsv.ParseOptions(ignore_empty_lines=False),
             convert_options=pacsv.ConvertOptions(
@@ -232,7 +244,55 @@ def _read_source(source: Source, file: str) -> pa.Buffer:
     return pa.py_buffer(content)
 
 
-def _content_end(view: memoryview) -> int:
+class _FileView:
+    """Random access to an open file like a memoryview of its bytes: ``view[k]`` is an
+    int, ``view[a:b]`` bytes (read on demand); ``stream(a, b)`` reads a range in order."""
+
+    def __init__(self, handle: pa.NativeFile, file: str) -> None:
+        self._handle, self._file = handle, file
+        self._size = self._call(handle.size)
+
+    def _call(self, fn, *args):
+        try:
+            return fn(*args)
+        except (OSError, pa.ArrowException) as exc:
+            raise RecordingError(f"cannot be read: {exc}", file=self._file) from None
+
+    def __len__(self) -> int:
+        return self._size
+
+    def __getitem__(self, key: int | slice) -> int | bytes:
+        if isinstance(key, slice):
+            start, stop, step = key.indices(self._size)
+            if step != 1:
+                raise ValueError("only contiguous slices are supported")
+            return self._call(self._handle.read_at, max(0, stop - start), start)
+        k = key + self._size if key < 0 else key
+        if not 0 <= k < self._size:
+            raise IndexError(key)
+        return self._call(self._handle.read_at, 1, k)[0]
+
+    def stream(self, start: int, stop: int) -> _FileRange:
+        return _FileRange(self._handle, start, stop)
+
+
+class _FileRange:
+    """Bytes ``start:stop`` of an open file as a readable binary stream (for pyarrow)."""
+
+    closed = False
+
+    def __init__(self, handle: pa.NativeFile, start: int, stop: int) -> None:
+        self._handle, self._pos, self._stop = handle, start, stop
+
+    def read(self, n: int | None = -1) -> bytes:
+        left = self._stop - self._pos
+        n = left if n is None or n < 0 else min(n, left)
+        data = self._handle.read_at(n, self._pos) if n > 0 else b""
+        self._pos += len(data)
+        return data
+
+
+def _content_end(view: memoryview | _FileView) -> int:
     """Length of ``view`` without trailing whitespace (scanned from the end, chunk-wise)."""
     end = len(view)
     while end > 0:
@@ -244,7 +304,7 @@ def _content_end(view: memoryview) -> int:
     return 0
 
 
-def _header_span(view: memoryview, end: int) -> tuple[int, int]:
+def _header_span(view: memoryview | _FileView, end: int) -> tuple[int, int]:
     """(end of the header line, start of the body); the header is the first physical line."""
     pos = 0
     while pos < end:
@@ -311,7 +371,8 @@ def _fill(out: np.ndarray, column: pa.ChunkedArray) -> None:
 
 
 def _locate_csv_problem(
-    view: memoryview, body_start: int, end: int, names: list[str], file: str, exc: Exception
+    view: memoryview | _FileView, body_start: int, end: int, names: list[str], file: str,
+    exc: Exception,
 ) -> RecordingError:
     """The slow precise pass: the first problem of the body, with its row and column.
 
