@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
 from fastapi import APIRouter, Request, Response
 from starlette.concurrency import run_in_threadpool
 
@@ -20,6 +23,19 @@ def limits(request: Request) -> FormLimits:
     s = request.app.state.settings
     return FormLimits(max_body_bytes=s.max_upload_bytes, max_parts=s.max_multipart_parts,
                       max_field_bytes=s.max_field_bytes)
+
+
+@asynccontextmanager
+async def uploaded_file(request: Request, db, workspace_id: str, dataset_id: str,
+                        store) -> AsyncIterator[tuple]:
+    """The workspace's dataset and the parsed multipart form holding a ``file`` part."""
+    dataset = repository.dataset(db, workspace_id, dataset_id)
+    db.commit()  # SQLite: release the write lock (BEGIN IMMEDIATE) while the body streams in
+    async with parse_form(request, store=store, file_fields=("file",),
+                          limits=limits(request)) as form:
+        if "file" not in form.files:
+            raise service.Unprocessable("the multipart field 'file' is required", field="file")
+        yield dataset, form
 
 
 @router.post("/datasets", status_code=201, response_model=DatasetOut, responses=ERRORS)
@@ -48,16 +64,10 @@ async def upload_recording(dataset_id: str, request: Request, response: Response
     """Upload one recording (multipart: ``file``, ``group``, ``events`` JSON, ``topic``).
 
     The same bytes again answer 200 with the existing recording."""
-    dataset = repository.dataset(db, ws.id, dataset_id)
-    db.commit()  # SQLite: release the write lock (BEGIN IMMEDIATE) while the body streams in
-    async with parse_form(request, store=store, file_fields=("file",),
-                          limits=limits(request)) as form:
-        upload = form.files.get("file")
-        if upload is None:
-            raise service.Unprocessable("the multipart field 'file' is required", field="file")
+    async with uploaded_file(request, db, ws.id, dataset_id, store) as (dataset, form):
         # parsing and hashing are CPU and disk work: keep them off the event loop
         row, created = await run_in_threadpool(service.ingest_upload, db, store, dataset,
-                                               upload, form.fields)
+                                               form.files["file"], form.fields)
     if not created:
         response.status_code = 200
     return row
@@ -97,15 +107,9 @@ def delete_recording(recording_id: str, ws: deps.CurrentWorkspace,
 async def import_recordings(dataset_id: str, request: Request, ws: deps.CurrentWorkspace,
                             db: deps.DbSession, store: deps.Store):
     """Bulk upload: a zip in the folder format (multipart field ``file``); all or nothing."""
-    dataset = repository.dataset(db, ws.id, dataset_id)
-    db.commit()  # SQLite: release the write lock (BEGIN IMMEDIATE) while the body streams in
-    async with parse_form(request, store=store, file_fields=("file",),
-                          limits=limits(request)) as form:
-        upload = form.files.get("file")
-        if upload is None:
-            raise service.Unprocessable("the multipart field 'file' is required", field="file")
+    async with uploaded_file(request, db, ws.id, dataset_id, store) as (dataset, form):
         rows, created = await run_in_threadpool(service.import_archive, db, store, dataset,
-                                                upload, request.app.state.settings)
+                                                form.files["file"], request.app.state.settings)
     return {"created": created, "existing": len(rows) - created, "recordings": rows}
 
 
