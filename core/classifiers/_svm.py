@@ -33,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from ._base import check_positive
+
 #: Relative tolerance on a_i / C_i that defines support vectors and bound support vectors.
 SV_RTOL = 1e-6
 
@@ -45,6 +47,21 @@ _CLARABEL = {
     "tol_feas": 1e-10,
     "max_iter": 500,
 }
+
+
+def prepare_fit(estimator: Any, X: Any, y: Any, sample_weight: Any):
+    """The checks both SVMs start with: P, tol and the solver, then the training data
+    with zero-cost rows dropped (they cannot change the optimum of eq. 6 or 7).
+
+    Returns ``(P, tol, solver, X, y_pm, costs, rows)``; ``rows`` maps back to the
+    caller's sample indices.
+    """
+    P = check_positive("P", estimator.P)
+    tol = check_positive("tol", estimator.tol)
+    solver = check_solver(estimator.solver)
+    X, y_pm, costs, _ = estimator._validate_training_data(X, y, sample_weight)
+    rows = np.flatnonzero(costs > 0)
+    return P, tol, solver, X[rows], y_pm[rows], costs[rows], rows
 
 
 def check_solver(solver: Any) -> str:

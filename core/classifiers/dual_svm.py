@@ -79,13 +79,8 @@ class DualSVM(BinaryCostClassifier):
 
     def fit(self, X: Any, y: Any, sample_weight: Any = None) -> DualSVM:
         """Solve S eq. (7) on windows ``X`` (n × D) with labels ``y``; b by eq. (9)."""
-        P = check_positive("P", self.P)
         length_scale = check_positive("length_scale", self.length_scale)
-        tol = check_positive("tol", self.tol)
-        solver = _svm.check_solver(self.solver)
-        X, y_pm, costs, _ = self._validate_training_data(X, y, sample_weight)
-        rows = np.flatnonzero(costs > 0)
-        X, y_pm, costs = X[rows], y_pm[rows], costs[rows]
+        P, tol, solver, X, y_pm, costs, rows = _svm.prepare_fit(self, X, y, sample_weight)
         if solver == "fast":
             support, dual_coef, intercept = _svm.libsvm(
                 X, y_pm, costs, P, tol, kernel="rbf", gamma=1.0 / length_scale

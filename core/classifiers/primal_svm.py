@@ -7,7 +7,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from core.classifiers import _svm
-from core.classifiers._base import BinaryCostClassifier, check_positive
+from core.classifiers._base import BinaryCostClassifier
 
 
 class PrimalSVM(BinaryCostClassifier):
@@ -72,12 +72,7 @@ class PrimalSVM(BinaryCostClassifier):
 
     def fit(self, X: Any, y: Any, sample_weight: Any = None) -> PrimalSVM:
         """Solve S eq. (6) on windows ``X`` (n × D) with labels ``y``."""
-        P = check_positive("P", self.P)
-        tol = check_positive("tol", self.tol)
-        solver = _svm.check_solver(self.solver)
-        X, y_pm, costs, _ = self._validate_training_data(X, y, sample_weight)
-        rows = np.flatnonzero(costs > 0)
-        X, y_pm, costs = X[rows], y_pm[rows], costs[rows]
+        P, tol, solver, X, y_pm, costs, rows = _svm.prepare_fit(self, X, y, sample_weight)
         # Eq. (6) is translation invariant (b is free): solve on centred windows, which
         # conditions the linear kernel, and move the shift into b.
         center = X.mean(axis=0)
