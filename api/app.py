@@ -31,9 +31,13 @@ def _validation_detail(exc: RequestValidationError) -> Problem:
                            for e in errors[:20]])
 
 
-def create_app(settings: ServiceSettings | None = None) -> FastAPI:
-    """The service for ``settings`` (default: from ``TRANSIENT_*`` variables)."""
+def create_app(settings: ServiceSettings | None = None, job_events=None) -> FastAPI:
+    """The service for ``settings`` (default: from ``TRANSIENT_*`` variables).
+
+    ``job_events`` (an ``api.jobs.service.JobEvents``) hears of submitted and cancelled
+    jobs; ``transient serve`` passes its executor's (``workers.runtime``)."""
     from api.datasets.router import router as datasets
+    from api.jobs.router import router as jobs
 
     settings = settings or ServiceSettings()
     app = FastAPI(title="Transient", version="0.1.0",
@@ -44,6 +48,7 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     app.state.engine = engine
     app.state.sessions = make_sessionmaker(engine)
     app.state.store = ArtifactStore(settings.effective_artifacts_dir)
+    app.state.job_events = job_events
 
     @app.exception_handler(Problem)
     async def _problem(request: Request, exc: Problem) -> JSONResponse:
@@ -78,4 +83,5 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         return JSONResponse({"status": "ready"})
 
     app.include_router(datasets)
+    app.include_router(jobs)
     return app

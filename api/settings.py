@@ -51,6 +51,15 @@ class ServiceSettings(BaseSettings):
     zip_max_bytes: int = Field(4 * GiB, gt=0)
     max_running_jobs: int = Field(2, gt=0)
 
+    # jobs (see api/jobs/lifecycle.py and workers/)
+    workers: int | None = Field(None, gt=0)
+    lease_s: float = Field(30.0, gt=0)
+    max_deliveries: int = Field(3, gt=0)
+    unit_time_limit_s: float = Field(3600.0, gt=0)
+    visibility_timeout_s: float = Field(7200.0, gt=0)
+    redispatch_after_s: float = Field(30.0, gt=0)
+    relay_interval_s: float = Field(1.0, gt=0)
+
     @field_validator("database_url", "broker_url", mode="before")
     @classmethod
     def _blank_is_unset(cls, value: Any) -> Any:
@@ -78,6 +87,16 @@ class ServiceSettings(BaseSettings):
         if value is None:
             return None
         return normalise_database_url(value)
+
+    @model_validator(mode="after")
+    def _visibility_outlasts_units(self) -> ServiceSettings:
+        # a message whose unit still runs must not come back from the broker's unacked set
+        if self.visibility_timeout_s <= self.unit_time_limit_s:
+            raise ValueError(
+                f"{ENV_PREFIX}VISIBILITY_TIMEOUT_S={self.visibility_timeout_s:g} must exceed "
+                f"{ENV_PREFIX}UNIT_TIME_LIMIT_S={self.unit_time_limit_s:g} (the hard time limit "
+                "of a unit); otherwise the broker redelivers units that are still running")
+        return self
 
     @model_validator(mode="after")
     def _dirs_are_not_files(self) -> ServiceSettings:
@@ -117,6 +136,13 @@ class ServiceSettings(BaseSettings):
     @property
     def is_sqlite(self) -> bool:
         return self.effective_database_url.startswith("sqlite")
+
+    @property
+    def pool_size(self) -> int:
+        """Processes of the embedded local pool (``TRANSIENT_WORKERS``, default: all cores)."""
+        import os
+
+        return self.workers or os.cpu_count() or 1
 
     @property
     def is_embedded(self) -> bool:

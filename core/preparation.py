@@ -43,9 +43,17 @@ class PreparedData:
     def build(
         cls, dataset: Dataset, label: str, settings: Settings | None = None, seed: int = 0
     ) -> PreparedData:
-        """Split by group (S III-A), resolve ``auto`` modes, fit the preprocessing."""
+        """Split by group (S III-A), resolve ``auto`` modes, fit the preprocessing.
+
+        The recordings are taken in name order (names must be distinct).
+        """
+        names = [r.name for r in dataset]
+        if len(set(names)) != len(names):
+            raise ValueError("recording names must be distinct within a dataset")
         if label not in dataset.labels:
             raise ValueError(f"no event labelled {label!r}; labels: {sorted(dataset.labels)}")
+        # by name: the result must not depend on the order in which recordings were listed
+        dataset = Dataset(tuple(sorted(dataset, key=lambda r: r.name)), dataset.name)
         settings = (settings or Settings()).resolve(dataset, label)
         train, validation = split_by_group(dataset, settings.validation_fraction, seed)
         for part, name in ((train, "training"), (validation, "validation")):
@@ -100,11 +108,19 @@ class PreparedData:
         """Write the recordings as one array and the rest as JSON (see :meth:`load`)."""
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
-        np.save(directory / _ARRAY, np.concatenate([r.data for r in self.dataset]))
+        np.save(directory / _ARRAY, self.samples(), allow_pickle=False)
+        (directory / _META).write_text(json.dumps(self.meta()))
+        return directory
+
+    def samples(self) -> np.ndarray:
+        """Every recording's samples, concatenated in dataset order (what :meth:`save` writes)."""
+        return np.concatenate([r.data for r in self.dataset])
+
+    def meta(self) -> dict:
+        """Everything but the samples, JSON-able, with the digest (see :meth:`from_parts`)."""
         meta = _meta(self.dataset, self.label, self.settings, self.seed,
                      {r.name for r in self.train}, self.preprocessing)
-        (directory / _META).write_text(json.dumps({**meta, "digest": self.digest}))
-        return directory
+        return {**meta, "digest": self.digest}
 
     @classmethod
     def load(cls, directory: str | Path) -> PreparedData:
@@ -112,6 +128,12 @@ class PreparedData:
         directory = Path(directory)
         meta = json.loads((directory / _META).read_text())
         samples = np.load(directory / _ARRAY, mmap_mode="r", allow_pickle=False)
+        return cls.from_parts(meta, samples, where=str(directory))
+
+    @classmethod
+    def from_parts(cls, meta: dict, samples: np.ndarray, where: str = "") -> PreparedData:
+        """The prepared data of :meth:`meta` and :meth:`samples` (e.g. a memory map);
+        ValueError if they do not hash to the recorded digest."""
         recordings, start = [], 0
         for entry in meta["recordings"]:
             stop = start + entry["n_samples"]
@@ -121,13 +143,16 @@ class PreparedData:
                 tuple(Event(label, index) for label, index in entry["events"]),
             ))
             start = stop
+        if start != len(samples):
+            raise ValueError(f"prepared data {where}: {len(samples)} samples, "
+                             f"the recordings list {start}")
         dataset = Dataset(tuple(recordings), meta["dataset"])
         prepared = cls._assemble(
             dataset, meta["label"], Settings.from_dict(meta["settings"]), meta["seed"],
             set(meta["train"]), Preprocessing.from_dict(meta["preprocessing"]),
         )
         if prepared.digest != meta["digest"]:
-            raise ValueError(f"prepared data in {directory} does not match its digest")
+            raise ValueError(f"prepared data {where} does not match its digest")
         return prepared
 
 

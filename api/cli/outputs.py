@@ -48,17 +48,7 @@ def write_outputs(result: dict, history: dict, data: PreparedData, *, bundle: Pa
                      test_windows=np.asarray(final["test_windows"]))
         console.print(f"bundle written to {bundle}")
     if report:
-        from core.evaluation import fit_threshold_baseline
-        from core.report import render_report
+        from core.report import job_report
 
-        settings = data.settings
-        baseline = fit_threshold_baseline(
-            data.train.recordings, data.label, mode=settings.replay,
-            tolerance=settings.label_tolerance, baseline_samples=settings.baseline_samples,
-            horizon_s=settings.threshold_horizon_s)
-        html = render_report(result, dataset=data.dataset,
-                             train_names=[r.name for r in data.train], detector=detector,
-                             baseline=baseline, replay_recording=data.validation.recordings[0],
-                             label=data.label)
-        report.write_text(html)
+        report.write_text(job_report(result, final, data))
         console.print(f"report written to {report}")

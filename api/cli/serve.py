@@ -75,7 +75,17 @@ def run(args: argparse.Namespace) -> int:
         settings = load_settings(data_dir=args.data_dir)
     except SettingsError as exc:
         raise UserError(str(exc)) from None
+    from workers.runtime import ServiceRuntime
+
     prepare(settings, console)
-    console.print(f"serving on http://{args.host}:{args.port} (docs at /docs)")
-    uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level="warning")
+    runtime = ServiceRuntime(settings).start()
+    mode = (f"local pool of {runtime.pool.size}" if runtime.pool is not None
+            else "Celery workers via the broker")
+    console.print(f"serving on http://{args.host}:{args.port} (docs at /docs); jobs run on "
+                  f"the {mode}")
+    try:
+        uvicorn.run(create_app(settings, job_events=runtime), host=args.host, port=args.port,
+                    log_level="warning")
+    finally:
+        runtime.stop()
     return 0

@@ -1,16 +1,37 @@
 """Database layer: models, engines and sessions, migrations (see the modules)."""
 
-from .models import ApiKey, Base, Dataset, Recording, Workspace
-from .session import make_engine, make_sessionmaker, read_only, transaction
+from .models import (
+    FINAL_STATUSES,
+    ApiKey,
+    Base,
+    Dataset,
+    Job,
+    JobUnit,
+    Recording,
+    Workspace,
+)
+from .session import (
+    in_transaction,
+    make_engine,
+    make_sessionmaker,
+    read_only,
+    retrying,
+    transaction,
+)
 
 __all__ = [
+    "FINAL_STATUSES",
     "ApiKey",
     "Base",
     "Dataset",
+    "Job",
+    "JobUnit",
     "Recording",
     "Workspace",
+    "in_transaction",
     "make_engine",
     "make_sessionmaker",
     "read_only",
+    "retrying",
     "transaction",
 ]

@@ -166,3 +166,83 @@ class Recording(Base):
 
     def __repr__(self) -> str:
         return f"Recording(id={self.id!r}, group={self.group!r}, sha256={self.sha256[:12]!r})"
+
+
+#: job statuses (SPEC §5); the last three are final
+JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
+FINAL_STATUSES = ("succeeded", "failed", "cancelled")
+#: unit statuses: ``pending`` (claimable), ``running`` (leased), ``done`` (has its record),
+#: ``failed`` (delivery cap or error), ``cancelled`` (its job was cancelled first)
+UNIT_STATUSES = ("pending", "running", "done", "failed", "cancelled")
+
+
+class Job(Base):
+    """A training job: its spec, where it is, and the content addresses of its outputs.
+
+    The row is the job's truth; queues only carry hints. ``stage`` is the stage whose units
+    are being run; the reducer that sees its last unit done moves it on, under this row's lock.
+    """
+
+    __tablename__ = "jobs"
+    __table_args__ = (Index(None, "workspace_id", "status"), Index(None, "status"))
+
+    id: Mapped[str] = mapped_column(String(36), primary_key=True, default=new_id)
+    workspace_id: Mapped[str] = mapped_column(
+        String(36), ForeignKey("workspaces.id", ondelete="CASCADE"))
+    dataset_id: Mapped[str] = mapped_column(
+        String(36), ForeignKey("datasets.id", ondelete="RESTRICT"), index=True)
+    model_name: Mapped[str] = mapped_column(String(100))
+    spec: Mapped[dict[str, Any]] = mapped_column()
+    status: Mapped[str] = mapped_column(String(16), default="queued")
+    stage: Mapped[str] = mapped_column(String(32))
+    stage_number: Mapped[int] = mapped_column(Integer, default=1)
+    stage_count: Mapped[int] = mapped_column(Integer)
+    prepared_sha256: Mapped[str] = mapped_column(String(64))
+    samples_sha256: Mapped[str] = mapped_column(String(64))
+    result_sha256: Mapped[str | None] = mapped_column(String(64), default=None)
+    report_sha256: Mapped[str | None] = mapped_column(String(64), default=None)
+    error: Mapped[str | None] = mapped_column(Text, default=None)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(default=None)
+    finished_at: Mapped[datetime | None] = mapped_column(default=None)
+    cancelled_at: Mapped[datetime | None] = mapped_column(default=None)
+
+    def __repr__(self) -> str:
+        return f"Job(id={self.id!r}, status={self.status!r}, stage={self.stage!r})"
+
+
+class JobUnit(Base):
+    """One unit of a job's stage (``core.search.Unit``), with its lease and its record.
+
+    ``record`` is written once, by an idempotent update on (job, stage, key). A unit row
+    whose ``dispatched_at`` is NULL while pending is an outbox entry: committed with the
+    state change that made it, published to the broker after the commit.
+    """
+
+    __tablename__ = "job_units"
+    __table_args__ = (
+        UniqueConstraint("job_id", "stage", "key"),
+        Index(None, "status", "dispatched_at"),
+    )
+
+    id: Mapped[str] = mapped_column(String(36), primary_key=True, default=new_id)
+    job_id: Mapped[str] = mapped_column(
+        String(36), ForeignKey("jobs.id", ondelete="CASCADE"), index=True)
+    stage: Mapped[str] = mapped_column(String(32))
+    seq: Mapped[int] = mapped_column(Integer)
+    key: Mapped[str] = mapped_column(String(400))
+    task: Mapped[dict[str, Any]] = mapped_column()
+    status: Mapped[str] = mapped_column(String(16), default="pending")
+    deliveries: Mapped[int] = mapped_column(Integer, default=0)
+    token: Mapped[str | None] = mapped_column(String(36), default=None)
+    worker: Mapped[str | None] = mapped_column(String(200), default=None)
+    lease_until: Mapped[datetime | None] = mapped_column(default=None)
+    dispatched_at: Mapped[datetime | None] = mapped_column(default=None)
+    started_at: Mapped[datetime | None] = mapped_column(default=None)
+    finished_at: Mapped[datetime | None] = mapped_column(default=None)
+    seconds: Mapped[float | None] = mapped_column(Float, default=None)
+    record: Mapped[dict[str, Any] | None] = mapped_column(default=None)
+    error: Mapped[str | None] = mapped_column(Text, default=None)
+
+    def __repr__(self) -> str:
+        return f"JobUnit({self.stage}:{self.key}, status={self.status!r})"

@@ -21,16 +21,22 @@ Services never commit: the request or task boundary does, with :func:`transactio
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import logging
+import time
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import URL, make_url
+from sqlalchemy.exc import InterfaceError, OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
 from api.settings import normalise_database_url
+
+T = TypeVar("T")
+_log = logging.getLogger(__name__)
 
 #: how long a SQLite writer waits for another one before "database is locked"
 SQLITE_BUSY_TIMEOUT_S = 30.0
@@ -137,3 +143,36 @@ def read_only(sessions: sessionmaker[Session]) -> Iterator[Session]:
             yield session
         finally:
             session.rollback()
+
+
+#: errors after which a transaction is worth running again: a dropped or terminated
+#: connection, a restarting server, SQLite's "database is locked", a deadlock victim
+TRANSIENT_ERRORS = (OperationalError, InterfaceError)
+
+
+def retrying(work: Callable[[], T], *, attempts: int = 8, first_delay_s: float = 0.1,
+             max_delay_s: float = 5.0, log: logging.Logger | None = None) -> T:
+    """Run ``work`` (one whole transaction) again after a transient database error, with
+    exponential backoff; the last error is raised after ``attempts`` tries."""
+    delay = first_delay_s
+    for attempt in range(1, attempts + 1):
+        try:
+            return work()
+        except TRANSIENT_ERRORS as exc:
+            if attempt == attempts:
+                raise
+            (log or _log).warning("database error (attempt %d/%d), retrying in %.1f s: %s",
+                                  attempt, attempts, delay, str(exc).splitlines()[0])
+            time.sleep(delay)
+            delay = min(delay * 2, max_delay_s)
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def in_transaction(sessions: sessionmaker[Session], work: Callable[[Session], T], **kw: Any) -> T:
+    """``work(session)`` in its own :func:`transaction`, retried on transient errors."""
+
+    def once() -> T:
+        with transaction(sessions) as session:
+            return work(session)
+
+    return retrying(once, **kw)

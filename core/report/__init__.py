@@ -10,5 +10,6 @@ page), ``_html`` (escaping, tables), ``_search_figures``, ``_svm_figures``, ``_r
 
 from ._common import figure_png
 from ._render import render_report
+from .job import job_report
 
-__all__ = ["figure_png", "render_report"]
+__all__ = ["figure_png", "job_report", "render_report"]

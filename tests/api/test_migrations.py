@@ -18,7 +18,7 @@ from api.db.session import READ_ONLY
 
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
-TABLES = {"workspaces", "api_keys", "datasets", "recordings"}
+TABLES = {"workspaces", "api_keys", "datasets", "recordings", "jobs", "job_units"}
 
 
 def differences(url: str) -> list:
@@ -49,7 +49,7 @@ def test_the_models_define_the_expected_tables():
 def test_upgrade_head_on_an_empty_database_matches_the_models(database_url):
     assert migrate.current(database_url) is None
     migrate.upgrade(database_url)
-    assert migrate.current(database_url) == migrate.head() == "0001"
+    assert migrate.current(database_url) == migrate.head() == "0002"
     assert tables(database_url) == TABLES | {"alembic_version"}
     assert differences(database_url) == []
     migrate.upgrade(database_url)  # idempotent
@@ -127,7 +127,7 @@ def test_transient_db_upgrade_honours_the_data_dir(tmp_path, clean_env, how):
     done = subprocess.run(transient, cwd=tmp_path, env=env, capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.stderr
-    assert "to revision 0001" in done.stderr
+    assert f"to revision {migrate.head()}" in done.stderr
     url = f"sqlite:///{data}/transient.db"
     assert migrate.current(url) == migrate.head() and differences(url) == []
     again = subprocess.run(transient, cwd=tmp_path, env=env, capture_output=True, text=True,

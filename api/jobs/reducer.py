@@ -1,0 +1,100 @@
+"""Moving a job on when the last unit of its stage lands: exactly one reducer wins.
+
+Any worker that stores a record calls :func:`advance`. It reads the job's history without
+a lock and computes the next stage (or the job's result and report) from it, then applies
+that under the job row's lock only if the job is still at the same stage and the stage is
+still complete: concurrent reducers of one stage compute the same thing (the plan is a pure
+function of the records) and all but the first find the stage moved and apply nothing.
+The supervisor calls it too, for a job whose reducer died between the two steps.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from typing import Any
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session, sessionmaker
+
+from api.db import Job, JobUnit, read_only, transaction
+from api.db.models import utcnow
+from api.storage import ArtifactStore
+from core.preparation import PreparedData
+from core.search import JobSpec, Stage, assemble, next_stage
+from core.search.plan import History
+
+LoadPrepared = Callable[[str], PreparedData]
+
+
+def add_stage(session: Session, job: Job, stage: Stage) -> None:
+    """The stage's units as pending rows (each one an outbox entry, not yet dispatched)."""
+    for seq, unit in enumerate(stage.units):
+        session.add(JobUnit(job_id=job.id, stage=stage.name, seq=seq, key=unit.key,
+                            task=unit.task))
+    job.stage = stage.name
+
+
+def unfinished(session: Session, job_id: str, stage: str) -> int:
+    return session.scalar(select(func.count()).where(
+        JobUnit.job_id == job_id, JobUnit.stage == stage, JobUnit.status != "done"))
+
+
+def history(session: Session, job_id: str) -> History:
+    """Every record of the job: ``{stage: {key: record}}``, keys sorted."""
+    out: History = {}
+    rows = session.execute(select(JobUnit.stage, JobUnit.key, JobUnit.record)
+                           .where(JobUnit.job_id == job_id, JobUnit.status == "done")
+                           .order_by(JobUnit.stage, JobUnit.key))
+    for stage, key, record in rows:
+        out.setdefault(stage, {})[key] = record
+    return out
+
+
+def stage_seconds(session: Session, job_id: str) -> dict[str, float]:
+    """Each stage's wall time: first unit started to last unit finished."""
+    rows = session.execute(select(JobUnit.stage, func.min(JobUnit.started_at),
+                                  func.max(JobUnit.finished_at))
+                           .where(JobUnit.job_id == job_id).group_by(JobUnit.stage))
+    return {stage: round((end - start).total_seconds(), 3) for stage, start, end in rows
+            if start is not None and end is not None}
+
+
+def advance(sessions: sessionmaker[Session], store: ArtifactStore, load: LoadPrepared,
+            job_id: str) -> str | None:
+    """Reduce the job's current stage if it is complete. Returns what was applied:
+    the next stage's name, ``"succeeded"``, or None (not complete, or another won)."""
+    with read_only(sessions) as session:
+        job = session.get(Job, job_id)
+        if job is None or job.status != "running" or unfinished(session, job_id, job.stage):
+            return None
+        stage, spec_dict, prepared = job.stage, job.spec, job.prepared_sha256
+        records = history(session, job_id)
+    spec, data = JobSpec.from_dict(spec_dict), load(prepared)
+    following = next_stage(spec, data, records)
+    outputs = None if following is not None else _outputs(spec, data, records, store)
+    with transaction(sessions) as session:
+        job = session.scalars(select(Job).where(Job.id == job_id).with_for_update()).one()
+        if job.status != "running" or job.stage != stage or unfinished(session, job_id, stage):
+            return None
+        if following is not None:
+            add_stage(session, job, following)
+            job.stage_number += 1
+            return following.name
+        result, report_sha = outputs
+        job.finished_at = utcnow()
+        result["timings"] = {"stages_s": stage_seconds(session, job_id),
+                             "total_s": round((job.finished_at - job.started_at)
+                                              .total_seconds(), 3)}
+        job.result_sha256 = store.put_bytes(json.dumps(result, indent=1).encode()).sha256
+        job.report_sha256, job.status = report_sha, "succeeded"
+        return "succeeded"
+
+
+def _outputs(spec: JobSpec, data: PreparedData, records: History,
+             store: ArtifactStore) -> tuple[dict[str, Any], str]:
+    from core.report import job_report
+
+    result = assemble(spec, data, records)
+    html = job_report(result, records["final"]["final"], data)
+    return result, store.put_bytes(html.encode()).sha256

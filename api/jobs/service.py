@@ -1,0 +1,118 @@
+"""Job use cases. Services flush but never commit: the request does.
+
+Submitting validates the spec and builds the job's prepared data at once, so an unknown
+event or an impossible split answers 422 before anything is stored; the prepared data goes
+to the artifact store by content hash, and the job row is added with its first stage's
+units (pending, not yet dispatched: the outbox). A job beyond the workspace's limit of
+running jobs stays ``queued`` until one of them ends.
+"""
+
+from __future__ import annotations
+
+from sqlalchemy.orm import Session
+
+from api.datasets import repository as datasets
+from api.db import FINAL_STATUSES, Job
+from api.errors import Conflict, Unprocessable
+from api.storage import ArtifactStore
+from core.preparation import PreparedData
+from core.recordings import RecordingError
+from core.search import JobSpec, first_stage, stage_names
+
+from . import repository
+from .lifecycle import cancel, promote_queued
+from .prepared import load_dataset, store_prepared
+from .reducer import add_stage
+from .schemas import JobCreate, JobOut, Progress, Timings, UnitCounts
+
+
+def job_spec(body: JobCreate) -> JobSpec:
+    try:
+        return JobSpec.create(body.event, procedure=body.procedure, profile=body.profile,
+                              seed=body.seed, settings=body.settings,
+                              stages=body.stage_settings)
+    except (TypeError, ValueError) as exc:
+        field = "stage_settings" if "stage" in str(exc) else "settings"
+        raise Unprocessable(f"invalid job spec: {exc}", field=field) from None
+
+
+def prepare(session: Session, store: ArtifactStore, workspace_id: str,
+            body: JobCreate) -> tuple[JobSpec, PreparedData]:
+    """The spec and the prepared data of a submission (422 if the search cannot run)."""
+    dataset = datasets.dataset(session, workspace_id, body.dataset_id)
+    spec = job_spec(body)
+    try:
+        data = PreparedData.build(load_dataset(session, store, dataset), spec.event,
+                                  spec.settings, spec.seed)
+    except RecordingError as exc:
+        raise Unprocessable(f"the dataset cannot be trained on: {exc}",
+                            field="dataset_id") from None
+    except ValueError as exc:
+        raise Unprocessable(f"the dataset cannot be trained on: {exc}", field="event") from None
+    return spec, data
+
+
+def submit(session: Session, store: ArtifactStore, workspace_id: str, body: JobCreate,
+           spec: JobSpec, data: PreparedData, max_running: int) -> Job:
+    first = first_stage(spec, data)
+    prepared, samples = store_prepared(store, data)
+    job = Job(workspace_id=workspace_id, dataset_id=body.dataset_id,
+              model_name=body.model_name or spec.event, spec=spec.to_dict(),
+              stage=first.name, stage_count=len(stage_names(spec)),
+              prepared_sha256=prepared, samples_sha256=samples)
+    session.add(job)
+    session.flush()
+    add_stage(session, job, first)
+    session.flush()
+    promote_queued(session, max_running)
+    return job
+
+
+def cancel_job(session: Session, job: Job) -> Job:
+    if job.status in FINAL_STATUSES:
+        raise Conflict(f"the job has already {job.status}", status_of_job=job.status)
+    return cancel(session, job)
+
+
+def finished_output(job: Job, what: str) -> str:
+    """The content address of a succeeded job's ``result`` or ``report`` (409 before)."""
+    if job.status != "succeeded":
+        raise Conflict(f"the job is {job.status}; its {what} exists once it has succeeded",
+                       status_of_job=job.status)
+    return job.result_sha256 if what == "result" else job.report_sha256
+
+
+def views(session: Session, jobs: list[Job]) -> list[JobOut]:
+    counts = repository.unit_counts(session, [j.id for j in jobs])
+    return [_view(job, counts.get(job.id, {})) for job in jobs]
+
+
+def _view(job: Job, stages: dict[str, dict[str, int]]) -> JobOut:
+    current = stages.get(job.stage, {"total": 0, "done": 0})
+    summed = {k: sum(s[k] for s in stages.values())
+              for k in ("total", "done", "failed", "redelivered")}
+    base = f"/v1/jobs/{job.id}"
+    return JobOut(
+        id=job.id, dataset_id=job.dataset_id, model_name=job.model_name, status=job.status,
+        spec=job.spec, error=job.error,
+        progress=Progress(stage=job.stage, stage_number=job.stage_number,
+                          stages=job.stage_count, done=current["done"],
+                          total=current["total"]),
+        units=UnitCounts(**summed),
+        timings=Timings(created_at=job.created_at, started_at=job.started_at,
+                        finished_at=job.finished_at, cancelled_at=job.cancelled_at),
+        links={"self": base, "cancel": f"{base}/cancel", "results": f"{base}/results",
+               "report": f"{base}/report"},
+    )
+
+
+class JobEvents:
+    """What the executor wants to hear after a commit; the default hears nothing. The
+    supervisor (``workers.runtime``) wakes on ``submitted`` and sends revocation hints on
+    ``cancelled`` (the DB status is what stops units; revoking only saves deliveries)."""
+
+    def submitted(self) -> None:
+        """A job was committed: dispatch its units now rather than at the next tick."""
+
+    def cancelled(self, unit_ids: list[str]) -> None:
+        """A job was cancelled; ``unit_ids`` may still sit in the broker's queue."""

@@ -1,0 +1,127 @@
+"""Running one unit of a job, the same way under Celery and in the embedded local pool.
+
+Claim (a DB row, under a lease) → load the job's prepared data (once per process) → run
+``core.search.run_unit`` while a heartbeat thread renews the lease → store the record →
+reduce the stage if it was the last unit. Every database step is its own short
+transaction, retried with backoff on transient errors (a terminated connection, a
+restarting server, a locked SQLite file); the unit itself never runs twice in one process
+because of a DB error. An exception from the unit's own code fails the unit and its job
+at once: the code is deterministic, so a redelivery would fail the same way.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+import threading
+import time
+import traceback
+from collections.abc import Callable
+
+from api.db import in_transaction, make_engine, make_sessionmaker, retrying
+from api.jobs import lifecycle
+from api.jobs.prepared import PreparedCache
+from api.jobs.reducer import advance
+from api.settings import ServiceSettings
+from api.storage import ArtifactStore
+from core.search import JobSpec, Unit, run_unit
+
+log = logging.getLogger("transient.worker")
+
+#: called with (job id, what ``advance`` applied) after a reducer commits
+AfterAdvance = Callable[[str, str], None]
+
+
+def worker_name() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+class Heartbeat:
+    """Renews a claim's lease every ``lease_s / 3`` while the unit runs. (A lost lease or a
+    stopped job is only logged: the unit is short, and its record is valid either way.)"""
+
+    def __init__(self, runner: UnitRunner, claim: lifecycle.Claim) -> None:
+        self.runner, self.claim = runner, claim
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._beat, daemon=True, name="heartbeat")
+
+    def _beat(self) -> None:
+        lease_s = self.runner.settings.lease_s
+        while not self._stop.wait(lease_s / 3):
+            try:
+                held = in_transaction(self.runner.sessions,
+                                      lambda s: lifecycle.renew(s, self.claim, lease_s),
+                                      attempts=3)
+            except Exception as exc:  # the lease may lapse; the unit is then run again
+                log.warning("lease renewal of %s failed: %s", self.claim.unit_id, exc)
+                continue
+            if not held:
+                log.info("unit %s: lease lost or job stopped", self.claim.unit_id)
+                return
+
+    def __enter__(self) -> Heartbeat:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+class UnitRunner:
+    """Claims and runs units for one process; its engine is made in that process."""
+
+    def __init__(self, settings: ServiceSettings, after_advance: AfterAdvance | None = None,
+                 name: str | None = None) -> None:
+        self.settings = settings
+        self.after_advance = after_advance
+        self.name = name or worker_name()
+        self.engine = make_engine(settings.effective_database_url)
+        self.sessions = make_sessionmaker(self.engine)
+        self.store = ArtifactStore(settings.effective_artifacts_dir)
+        self.cache = PreparedCache(self.store)
+        self.units_run = 0
+
+    def close(self) -> None:
+        self.engine.dispose()
+
+    def claim(self, unit_id: str | None = None) -> lifecycle.Claim | None:
+        s = self.settings
+        return in_transaction(self.sessions, lambda session: lifecycle.claim(
+            session, worker=self.name, lease_s=s.lease_s, max_deliveries=s.max_deliveries,
+            unit_id=unit_id))
+
+    def execute(self, unit_id: str | None = None) -> bool:
+        """Claim ``unit_id`` (or the next claimable unit) and run it; False if none."""
+        claim = self.claim(unit_id)
+        if claim is None:
+            return False
+        start = time.perf_counter()
+        try:
+            data = self.cache.get(claim.prepared_sha256)
+            with Heartbeat(self, claim):
+                record = run_unit(JobSpec.from_dict(claim.spec), data,
+                                  Unit.from_dict(claim.unit))
+        except Exception as exc:
+            reason = (f"unit {claim.stage}:{claim.key} raised {type(exc).__name__}: {exc}\n"
+                      + "".join(traceback.format_exception(exc)[-3:]))
+            log.error("%s", reason)
+            in_transaction(self.sessions, lambda s: lifecycle.fail_claim(s, claim, reason))
+            return True
+        seconds = time.perf_counter() - start
+        in_transaction(self.sessions, lambda s: lifecycle.record(s, claim, record, seconds))
+        self.units_run += 1
+        self.reduce(claim.job_id)
+        return True
+
+    def reduce(self, job_id: str) -> str | None:
+        """Move the job on if its stage is complete (``advance`` runs its own
+        transactions; it is retried as a whole)."""
+        applied = retrying(lambda: advance(self.sessions, self.store, self.cache.get, job_id))
+        if applied is not None:
+            log.info("job %s: %s", job_id, applied)
+            if self.after_advance is not None:
+                self.after_advance(job_id, applied)
+        return applied
+

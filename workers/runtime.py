@@ -1,0 +1,51 @@
+"""What ``transient serve`` runs beside the HTTP app: the supervisor thread and, in the
+embedded mode, the local pool; in the distributed mode, the broker publisher instead."""
+
+from __future__ import annotations
+
+import threading
+
+from api.jobs.service import JobEvents
+from api.settings import ServiceSettings
+
+
+class ServiceRuntime(JobEvents):
+    def __init__(self, settings: ServiceSettings) -> None:
+        from .pool import LocalPool
+        from .supervisor import Supervisor
+
+        self.settings = settings
+        self.publisher = None
+        self.pool = None
+        if settings.is_embedded:
+            self.pool = LocalPool(settings)
+        else:
+            from .celery_app import make_celery
+            from .dispatch import CeleryPublisher
+
+            self.publisher = CeleryPublisher(make_celery(settings))
+        self.supervisor = Supervisor(settings, self.publisher)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self.supervisor.run, args=(self._stop,),
+                                        daemon=True, name="supervisor")
+
+    def start(self) -> ServiceRuntime:
+        if self.pool is not None:
+            self.pool.start()
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.supervisor.wake.set()
+        self._thread.join(30)
+        if self.pool is not None:
+            self.pool.stop()
+
+    # -- JobEvents --------------------------------------------------------------------
+    def submitted(self) -> None:
+        self.supervisor.wake.set()
+
+    def cancelled(self, unit_ids: list[str]) -> None:
+        if self.publisher is not None:
+            self.publisher.revoke(unit_ids)
