@@ -6,9 +6,10 @@ from __future__ import annotations
 
 import logging
 
+from sqlalchemy import update
 from sqlalchemy.orm import Session, sessionmaker
 
-from api.db import in_transaction
+from api.db import JobUnit, in_transaction
 from api.db.models import utcnow
 from api.jobs import lifecycle
 
@@ -41,8 +42,8 @@ class CeleryPublisher:
         """Messages waiting in the queue, or None if the broker cannot be asked."""
         try:
             with self.app.connection_for_read() as connection:
-                return connection.default_channel.queue_declare(
-                    QUEUE, passive=True).message_count
+                # the Redis transport keeps a queue as a list under its name
+                return int(connection.default_channel.client.llen(QUEUE))
         except Exception as exc:
             log.warning("cannot read the queue length: %s", exc)
             return None
@@ -58,27 +59,43 @@ class CeleryPublisher:
 
 def dispatch(sessions: sessionmaker[Session], publisher: CeleryPublisher, *,
              batch: int = 500, quiet: bool = False) -> int:
-    """Publish every outbox entry; returns how many were sent."""
+    """Publish every outbox entry; returns how many were sent.
 
-    def one_batch(session: Session) -> tuple[int, bool]:
-        units = lifecycle.to_dispatch(session, batch)
-        sent = set(publisher.publish([u.id for u in units])) if units else set()
-        now = utcnow()
-        for unit in units:
-            if unit.id in sent:
-                unit.dispatched_at = now
-        return len(sent), len(units) == batch and len(sent) == batch
-
-    total, more = 0, True
+    Entries are marked dispatched and committed *before* their messages go out: a worker
+    may take a message at once, and must find its unit unlocked and committed. Entries
+    whose message could not be sent are unmarked; a crash between the two steps leaves
+    marked entries without messages, which :func:`redispatch_lost` finds.
+    """
+    total = 0
     try:
-        while more:
-            sent, more = in_transaction(sessions, one_batch)
-            total += sent
+        while True:
+            ids = in_transaction(sessions, lambda s: _mark(s, batch))
+            sent = set(publisher.publish(ids)) if ids else set()
+            unsent = [i for i in ids if i not in sent]
+            if unsent:
+                in_transaction(sessions, lambda s, unsent=unsent: _unmark(s, unsent))
+            total += len(sent)
+            if len(ids) < batch or unsent:
+                return total
     except Exception as exc:
         if not quiet:
             raise
         log.warning("dispatch deferred to the relay: %s", exc)
-    return total
+        return total
+
+
+def _mark(session: Session, batch: int) -> list[str]:
+    units = lifecycle.to_dispatch(session, batch)
+    now = utcnow()
+    for unit in units:
+        unit.dispatched_at = now
+    return [u.id for u in units]
+
+
+def _unmark(session: Session, unit_ids: list[str]) -> None:
+    session.execute(update(JobUnit).where(JobUnit.id.in_(unit_ids),
+                                          JobUnit.status == "pending")
+                    .values(dispatched_at=None))
 
 
 def redispatch_lost(sessions: sessionmaker[Session], publisher: CeleryPublisher,

@@ -56,9 +56,11 @@ def claim(session: Session, *, worker: str, lease_s: float, max_deliveries: int,
     """Claim ``unit_id`` (a broker's hint) or else the next claimable unit of the oldest
     running job; None if there is nothing to run (or the unit is held, done or cancelled)."""
     now = utcnow()
+    # a hinted unit waits for a lock held by a short sweep instead of skipping it (the hint
+    # would be lost); a free claim skips units other claimers hold
     query = (select(JobUnit).join(Job, Job.id == JobUnit.job_id)
              .where(_claimable(now), Job.status == "running")
-             .with_for_update(skip_locked=True, of=JobUnit))
+             .with_for_update(skip_locked=unit_id is None, of=JobUnit))
     if unit_id is not None:
         query = query.where(JobUnit.id == unit_id)
     else:
