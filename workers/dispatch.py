@@ -100,15 +100,18 @@ def _unmark(session: Session, unit_ids: list[str]) -> None:
 
 def redispatch_lost(sessions: sessionmaker[Session], publisher: CeleryPublisher,
                     older_than_s: float) -> int:
-    """Reset the outbox entries of units dispatched long ago and never claimed, when the
-    queue holds fewer messages than there are such units (so some were lost)."""
+    """Reset the outbox entries of units dispatched long ago and never claimed when the
+    queue holds fewer than half as many messages as there are such units: the broker lost
+    them (a partial loss is caught once the queue has drained below that)."""
     waiting = publisher.queue_length()
     if waiting is None:
         return 0
 
     def reset(session: Session) -> int:
         stale = lifecycle.stale_dispatched(session, older_than_s)
-        if len(stale) <= waiting:
+        # Normally every stale unit's message is still queued (only the few a worker has
+        # just taken are not); a broker that restarted holds none of them.
+        if not stale or waiting >= len(stale) / 2:
             return 0
         for unit in stale:
             unit.dispatched_at = None

@@ -1,0 +1,217 @@
+"""Jobs over HTTP on real `transient worker` processes (Celery on Redis, PostgreSQL), and
+on the embedded local pool: the same result as `transient train`, through worker deaths,
+broker restarts, terminated database connections, cancellation and crash loops.
+
+No eager mode, no mocks: every service is a real process. The shared Redis at
+127.0.0.1:6379 carries the plain runs (one database number per test, flushed first); the
+tests that stop and restart the broker get a redis-server of their own on a free port.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+import uuid
+
+import pytest
+import redis
+
+from .cluster import Cluster, RedisServer, without_timings
+
+SHARED_REDIS = "redis://127.0.0.1:6379"
+
+
+def _shared_broker() -> str:
+    db = 1 + uuid.uuid4().int % 15
+    client = redis.Redis.from_url(f"{SHARED_REDIS}/{db}")
+    client.ping()  # fails (never skips) when Redis is down
+    client.flushdb()
+    return f"{SHARED_REDIS}/{db}"
+
+
+@pytest.fixture
+def database(postgres_databases):
+    url = postgres_databases.create()
+    yield url
+    postgres_databases.drop(url)
+
+
+@pytest.fixture
+def cluster(tmp_path, database):
+    made: list[Cluster] = []
+
+    def make(broker_url: str | None = None, **env: str) -> Cluster:
+        c = Cluster(tmp_path / f"c{len(made)}", database, broker_url or _shared_broker(),
+                    **env)
+        made.append(c)
+        return c.serve()
+
+    yield make
+    for c in made:
+        c.close()
+
+
+def unit_rows(c: Cluster, job_id: str) -> list[tuple]:
+    return c.sql("SELECT stage, key, status, deliveries, started_at, record IS NOT NULL "
+                 "FROM job_units WHERE job_id = %s", job_id)
+
+
+def assert_one_record_per_unit(c: Cluster, job_id: str) -> int:
+    """Every unit done, with one record, one row per (stage, key); returns how many units
+    ran more than once."""
+    rows = unit_rows(c, job_id)
+    assert len({(stage, key) for stage, key, *_ in rows}) == len(rows)
+    assert all(status == "done" and has_record for _, _, status, _, _, has_record in rows)
+    return sum(1 for row in rows if row[3] > 1)
+
+
+def test_a_job_on_two_celery_workers_equals_train_and_the_local_pool(
+        cluster, tmp_path, snap_zip, train_result):
+    c = cluster()
+    c.worker()
+    c.worker()
+    dataset = c.import_dataset(snap_zip, "snap")
+    job_id = c.submit(dataset)
+    job = c.wait(job_id)
+    assert job["status"] == "succeeded", job
+    assert job["units"]["failed"] == 0 and job["progress"]["done"] == job["progress"]["total"]
+    celery = c.result(job_id)
+    assert without_timings(celery) == without_timings(train_result)
+    assert set(celery["timings"]["stages_s"]) == set(train_result["timings"]["stages_s"])
+    assert assert_one_record_per_unit(c, job_id) == 0
+    # both workers took part
+    workers = {w for (w,) in c.sql("SELECT DISTINCT worker FROM job_units WHERE job_id = %s",
+                                   job_id)}
+    assert len(workers) == 2
+
+    embedded = Cluster(tmp_path / "embedded", None, None, TRANSIENT_WORKERS="2").serve()
+    try:
+        local_job = embedded.submit(embedded.import_dataset(snap_zip, "snap"))
+        assert embedded.wait(local_job)["status"] == "succeeded"
+        assert without_timings(embedded.result(local_job)) == without_timings(train_result)
+    finally:
+        embedded.close()
+
+
+def test_sigkill_of_one_of_two_workers_half_way_loses_nothing(cluster, snap_zip, train_result):
+    c = cluster()
+    doomed = c.worker()
+    c.worker()
+    job_id = c.submit(c.import_dataset(snap_zip, "snap"))
+    c.wait(job_id, until=lambda job: job["units"]["done"] >= 150)
+    c.kill(doomed)
+    job = c.wait(job_id)
+    assert job["status"] == "succeeded", job
+    assert without_timings(c.result(job_id)) == without_timings(train_result)
+    twice = assert_one_record_per_unit(c, job_id)
+    assert 1 <= twice <= 2  # the killed worker's unit (and at most one in its prefetch)
+    print(f"SIGKILL: {twice} unit(s) ran twice of {job['units']['total']}")
+
+
+def test_a_broker_restart_mid_job_loses_nothing(cluster, tmp_path, snap_zip, train_result):
+    broker = RedisServer(tmp_path).start()
+    try:
+        c = cluster(broker.url)
+        c.worker()
+        c.worker()
+        job_id = c.submit(c.import_dataset(snap_zip, "snap"))
+        c.wait(job_id, until=lambda job: job["units"]["done"] >= 60)
+        broker.stop()  # Redis keeps nothing on disk: every queued message is gone
+        c.wait(job_id, until=lambda job: True)
+        broker.start()
+        job = c.wait(job_id)
+        assert job["status"] == "succeeded", job
+        assert without_timings(c.result(job_id)) == without_timings(train_result)
+        assert_one_record_per_unit(c, job_id)
+        assert "lost by the broker" in c.log("serve.log")
+    finally:
+        broker.stop()
+
+
+def test_a_job_submitted_while_the_broker_is_down_runs_once_it_is_back(
+        cluster, tmp_path, snap_zip, train_result):
+    broker = RedisServer(tmp_path).start()
+    try:
+        c = cluster(broker.url)
+        c.worker()
+        dataset = c.import_dataset(snap_zip, "snap")
+        broker.stop()
+        job_id = c.submit(dataset)  # 202: the job and its units are in the outbox
+        assert c.wait(job_id, until=lambda job: True)["units"]["done"] == 0
+        assert c.sql("SELECT count(*) FROM job_units WHERE job_id = %s AND "
+                     "dispatched_at IS NOT NULL", job_id) == [(0,)]
+        broker.start()
+        job = c.wait(job_id)
+        assert job["status"] == "succeeded", job
+        assert without_timings(c.result(job_id)) == without_timings(train_result)
+    finally:
+        broker.stop()
+
+
+def test_terminated_database_connections_mid_job_lose_nothing(cluster, snap_zip, train_result):
+    c = cluster()
+    c.worker()
+    c.worker()
+    job_id = c.submit(c.import_dataset(snap_zip, "snap"))
+    database = c.sql("SELECT current_database()")[0][0]
+    terminated = 0
+    for threshold in (40, 120, 220):
+        c.wait(job_id, until=lambda job, t=threshold: job["units"]["done"] >= t
+               or job["status"] != "running")
+        terminated += len(c.sql(
+            "SELECT pg_terminate_backend(pid) FROM pg_stat_activity "
+            "WHERE datname = %s AND pid <> pg_backend_pid()", database))
+    assert terminated >= 3
+    job = c.wait(job_id)
+    assert job["status"] == "succeeded", job
+    assert without_timings(c.result(job_id)) == without_timings(train_result)
+    assert_one_record_per_unit(c, job_id)
+
+
+def test_cancel_mid_job_starts_no_unit_after_it(cluster, snap_zip):
+    c = cluster()
+    c.worker()
+    c.worker()
+    job_id = c.submit(c.import_dataset(snap_zip, "snap"))
+    c.wait(job_id, until=lambda job: job["units"]["done"] >= 50)
+    answer = c.client.post(f"/v1/jobs/{job_id}/cancel")
+    assert answer.status_code == 200 and answer.json()["status"] == "cancelled"
+    done_at_cancel = answer.json()["units"]["done"]
+    time.sleep(3)  # workers keep receiving this job's messages; none may start a unit
+    (cancelled_at,) = c.sql("SELECT cancelled_at FROM jobs WHERE id = %s", job_id)[0]
+    rows = unit_rows(c, job_id)
+    assert all(started is None or started <= cancelled_at for *_, started, _ in rows)
+    assert sum(1 for row in rows if row[2] == "done") <= done_at_cancel + 2  # ≤ 1 per worker
+    job = c.job(job_id)
+    assert job["status"] == "cancelled"
+    assert c.client.get(f"/v1/jobs/{job_id}/results").status_code == 409
+    assert c.client.post(f"/v1/jobs/{job_id}/cancel").status_code == 409
+
+
+def test_a_unit_that_always_kills_its_process_fails_the_job_at_the_delivery_cap(
+        cluster, snap_zip):
+    c = cluster(TRANSIENT_MAX_DELIVERIES="2")
+    c.worker()
+    job_id = c.submit(c.import_dataset(snap_zip, "snap"))
+    (unit_id,) = c.sql("SELECT id FROM job_units WHERE job_id = %s AND seq = 5", job_id)[0]
+    killed: set[str] = set()
+    deadline = time.monotonic() + 120
+    while c.job(job_id)["status"] == "running":
+        # the unit's process dies whenever it runs that unit (like a segfault in it)
+        for status, worker in c.sql("SELECT status, worker FROM job_units WHERE id = %s",
+                                    unit_id):
+            if status == "running" and worker not in killed:
+                os.kill(int(worker.rsplit(":", 1)[1]), signal.SIGKILL)
+                killed.add(worker)
+        assert time.monotonic() < deadline, c.log("serve.log")[-2000:]
+        time.sleep(0.05)
+    job = c.job(job_id)
+    assert job["status"] == "failed", job
+    assert "delivery cap is 2" in job["error"] and "channels:" in job["error"]
+    assert len(killed) == 2  # two deliveries, each in a fresh pool process
+    (deliveries, status), = c.sql("SELECT deliveries, status FROM job_units WHERE id = %s",
+                                  unit_id)
+    assert (deliveries, status) == (2, "failed")
+    # the worker itself survived its children and takes new work
+    assert c.workers[0].poll() is None
