@@ -6,13 +6,14 @@ that under the job row's lock only if the job is still at the same stage and the
 still complete: concurrent reducers of one stage compute the same thing (the plan is a pure
 function of the records) and all but the first find the stage moved and apply nothing.
 The supervisor calls it too, for a job whose reducer died between the two steps.
+The report is not made here: it takes seconds and is rendered when first asked for
+(:func:`api.jobs.service.report_html`).
 """
 
 from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from typing import Any
 
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
@@ -72,7 +73,7 @@ def advance(sessions: sessionmaker[Session], store: ArtifactStore, load: LoadPre
         records = history(session, job_id)
     spec, data = JobSpec.from_dict(spec_dict), load(prepared)
     following = next_stage(spec, data, records)
-    outputs = None if following is not None else _outputs(spec, data, records, store)
+    result = None if following is not None else assemble(spec, data, records)
     with transaction(sessions) as session:
         job = session.scalars(select(Job).where(Job.id == job_id).with_for_update()).one()
         if job.status != "running" or job.stage != stage or unfinished(session, job_id, stage):
@@ -81,20 +82,11 @@ def advance(sessions: sessionmaker[Session], store: ArtifactStore, load: LoadPre
             add_stage(session, job, following)
             job.stage_number += 1
             return following.name
-        result, report_sha = outputs
         job.finished_at = utcnow()
         result["timings"] = {"stages_s": stage_seconds(session, job_id),
                              "total_s": round((job.finished_at - job.started_at)
                                               .total_seconds(), 3)}
         job.result_sha256 = store.put_bytes(json.dumps(result, indent=1).encode()).sha256
-        job.report_sha256, job.status = report_sha, "succeeded"
+        job.status = "succeeded"
         return "succeeded"
 
-
-def _outputs(spec: JobSpec, data: PreparedData, records: History,
-             store: ArtifactStore) -> tuple[dict[str, Any], str]:
-    from core.report import job_report
-
-    result = assemble(spec, data, records)
-    html = job_report(result, records["final"]["final"], data)
-    return result, store.put_bytes(html.encode()).sha256

@@ -66,15 +66,21 @@ def job_results(job_id: str, ws: deps.CurrentWorkspace, db: deps.DbSession,
                 store: deps.Store) -> Response:
     """The job result: ``stages`` tables, ``selected`` and ``timings`` (409 until it has
     succeeded)."""
-    sha = service.finished_output(repository.job(db, ws.id, job_id), "result")
-    with store.open(sha) as handle:
+    job = service.succeeded(repository.job(db, ws.id, job_id), "result")
+    with store.open(job.result_sha256) as handle:
         return Response(handle.read(), media_type="application/json")
 
 
 @router.get("/jobs/{job_id}/report", response_class=HTMLResponse, responses=ERRORS)
 def job_report(job_id: str, ws: deps.CurrentWorkspace, db: deps.DbSession,
                store: deps.Store) -> HTMLResponse:
-    """The training report: HTML with the papers' plots (409 until it has succeeded)."""
-    sha = service.finished_output(repository.job(db, ws.id, job_id), "report")
-    with store.open(sha) as handle:
+    """The training report: HTML with the papers' plots (409 until it has succeeded). The
+    first request renders it (seconds); later ones are served from the store."""
+    job = service.succeeded(repository.job(db, ws.id, job_id), "report")
+    if job.report_sha256 is None:
+        final = service.final_record(db, job)
+        db.commit()  # SQLite: no write lock held while plotting
+        job.report_sha256 = service.render_report(store, job, final)
+        db.commit()
+    with store.open(job.report_sha256) as handle:
         return HTMLResponse(handle.read().decode())

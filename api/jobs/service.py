@@ -9,6 +9,8 @@ running jobs stays ``queued`` until one of them ends.
 
 from __future__ import annotations
 
+import json
+
 from sqlalchemy.orm import Session
 
 from api.datasets import repository as datasets
@@ -74,12 +76,32 @@ def cancel_job(session: Session, job: Job) -> Job:
     return cancel(session, job)
 
 
-def finished_output(job: Job, what: str) -> str:
-    """The content address of a succeeded job's ``result`` or ``report`` (409 before)."""
+def succeeded(job: Job, what: str) -> Job:
+    """The job if it has succeeded; 409 naming its status otherwise."""
     if job.status != "succeeded":
         raise Conflict(f"the job is {job.status}; its {what} exists once it has succeeded",
                        status_of_job=job.status)
-    return job.result_sha256 if what == "result" else job.report_sha256
+    return job
+
+
+def final_record(session: Session, job: Job) -> dict:
+    """The record of the job's final unit (the selected detector's parameters)."""
+    from .reducer import history
+
+    return history(session, job.id)["final"]["final"]
+
+
+def render_report(store: ArtifactStore, job: Job, final: dict) -> str:
+    """Render the job's HTML report into the store (no database work: seconds of plotting
+    that the job itself does not wait for); returns its content address."""
+    from core.report import job_report
+
+    from .prepared import load_prepared
+
+    with store.open(job.result_sha256) as handle:
+        result = json.load(handle)
+    html = job_report(result, final, load_prepared(store, job.prepared_sha256))
+    return store.put_bytes(html.encode()).sha256
 
 
 def views(session: Session, jobs: list[Job]) -> list[JobOut]:
