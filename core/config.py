@@ -9,6 +9,30 @@ from .recordings import Dataset
 
 REPLAY_MODES = ("first", "continuous")
 
+# What each annotation admits (bool is not a number here, though Python says it is).
+_TYPES: dict[str, tuple[type, ...]] = {
+    "int": (int,), "float": (int, float), "str": (str,), "int | None": (int, type(None)),
+    "tuple[float, ...]": (tuple,),
+}
+
+
+def check_types(instance: Any) -> None:
+    """TypeError-free validation of a settings dataclass: ValueError naming the field
+    whose value is not of its annotated type (e.g. ``seeds`` = 1.5)."""
+    for f in fields(instance):
+        value = getattr(instance, f.name)
+        admitted = _TYPES.get(str(f.type))
+        if admitted is None:
+            continue
+        ok = isinstance(value, admitted) and not isinstance(value, bool)
+        if ok and f.type == "tuple[float, ...]":
+            ok = all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+        if not ok:
+            kind = {"int": "an integer", "float": "a number", "str": "a string",
+                    "int | None": "an integer or null",
+                    "tuple[float, ...]": "a list of numbers"}[str(f.type)]
+            raise ValueError(f"{f.name} must be {kind}, got {value!r}")
+
 
 @dataclass(frozen=True)
 class Settings:
@@ -38,6 +62,7 @@ class Settings:
     decision_threshold: float = 0.0
 
     def __post_init__(self) -> None:
+        check_types(self)
         checks = [
             (self.cost_fp > 0 and self.cost_fn > 0, "cost_fp and cost_fn must be > 0"),
             (self.label_tolerance >= 0, "label_tolerance must be ≥ 0"),

@@ -55,6 +55,10 @@ class PreparedData:
         # by name: the result must not depend on the order in which recordings were listed
         dataset = Dataset(tuple(sorted(dataset, key=lambda r: r.name)), dataset.name)
         settings = (settings or Settings()).resolve(dataset, label)
+        shortest = min(r.n_samples for r in dataset)
+        if settings.offset == "baseline" and settings.baseline_samples >= shortest:
+            raise ValueError(f"baseline_samples ({settings.baseline_samples}) must be shorter "
+                             f"than the shortest recording ({shortest} samples)")
         train, validation = split_by_group(dataset, settings.validation_fraction, seed)
         for part, name in ((train, "training"), (validation, "validation")):
             if not any(r.event_indices(label).size for r in part):

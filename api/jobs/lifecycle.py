@@ -119,6 +119,8 @@ def fail_claim(session: Session, claim: Claim, reason: str) -> None:
     Locks the job row before the unit row, the order every writer of both follows."""
     job = session.scalars(select(Job).where(Job.id == claim.job_id).with_for_update()).one()
     unit = session.get(JobUnit, claim.unit_id)
+    if unit.status != "running" or unit.token != claim.token:
+        return  # another delivery holds or finished the unit: its outcome stands
     unit.status, unit.error, unit.finished_at, unit.lease_until = (
         "failed", reason, utcnow(), None)
     if job.status == "running":

@@ -10,6 +10,7 @@ running jobs stays ``queued`` until one of them ends.
 from __future__ import annotations
 
 import json
+import re
 
 from sqlalchemy.orm import Session
 
@@ -29,13 +30,22 @@ from .schemas import JobCreate, JobOut, Progress, Timings, UnitCounts
 
 
 def job_spec(body: JobCreate) -> JobSpec:
+    """The spec of a submission; 422 naming ``settings`` or ``stage_settings`` if invalid."""
+    from core.config import Settings
+    from core.search import StageSettings
+
+    for field, check in (("settings", lambda: Settings.from_dict(body.settings)),
+                         ("stage_settings", lambda: StageSettings.from_dict(body.stage_settings))):
+        try:
+            check()
+        except (TypeError, ValueError) as exc:
+            raise Unprocessable(f"invalid {field}: {exc}", field=field) from None
     try:
         return JobSpec.create(body.event, procedure=body.procedure, profile=body.profile,
                               seed=body.seed, settings=body.settings,
                               stages=body.stage_settings)
     except (TypeError, ValueError) as exc:
-        field = "stage_settings" if "stage" in str(exc) else "settings"
-        raise Unprocessable(f"invalid job spec: {exc}", field=field) from None
+        raise Unprocessable(f"invalid job spec: {exc}", field="settings") from None
 
 
 def prepare(session: Session, store: ArtifactStore, workspace_id: str,
@@ -44,14 +54,25 @@ def prepare(session: Session, store: ArtifactStore, workspace_id: str,
     dataset = datasets.dataset(session, workspace_id, body.dataset_id)
     spec = job_spec(body)
     try:
-        data = PreparedData.build(load_dataset(session, store, dataset), spec.event,
-                                  spec.settings, spec.seed)
+        recordings = load_dataset(session, store, dataset)
     except RecordingError as exc:
         raise Unprocessable(f"the dataset cannot be trained on: {exc}",
                             field="dataset_id") from None
+    if spec.event not in recordings.labels:
+        raise Unprocessable(f"no event labelled {spec.event!r} in the dataset; its labels: "
+                            f"{sorted(recordings.labels)}", field="event")
+    try:
+        data = PreparedData.build(recordings, spec.event, spec.settings, spec.seed)
     except ValueError as exc:
-        raise Unprocessable(f"the dataset cannot be trained on: {exc}", field="event") from None
+        raise Unprocessable(f"the dataset cannot be trained on: {exc}",
+                            field="dataset_id") from None
     return spec, data
+
+
+def default_model_name(event: str) -> str:
+    """The event label made into a model name (``schemas.MODEL_NAME``)."""
+    name = re.sub(r"[^A-Za-z0-9._-]+", "-", event).strip("-._")[:100]
+    return name or "model"
 
 
 def submit(session: Session, store: ArtifactStore, workspace_id: str, body: JobCreate,
@@ -59,7 +80,7 @@ def submit(session: Session, store: ArtifactStore, workspace_id: str, body: JobC
     first = first_stage(spec, data)
     prepared, samples = store_prepared(store, data)
     job = Job(workspace_id=workspace_id, dataset_id=body.dataset_id,
-              model_name=body.model_name or spec.event, spec=spec.to_dict(),
+              model_name=body.model_name or default_model_name(spec.event), spec=spec.to_dict(),
               stage=first.name, stage_count=len(stage_names(spec)),
               prepared_sha256=prepared, samples_sha256=samples)
     session.add(job)
@@ -71,6 +92,8 @@ def submit(session: Session, store: ArtifactStore, workspace_id: str, body: JobC
 
 
 def cancel_job(session: Session, job: Job) -> Job:
+    """Cancel under the job row's lock (409 if it has already ended, even just now)."""
+    session.refresh(job, with_for_update=True)
     if job.status in FINAL_STATUSES:
         raise Conflict(f"the job has already {job.status}", status_of_job=job.status)
     return cancel(session, job)

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
-from ..config import Settings
+from ..config import Settings, check_types
 
 PROCEDURES = ("staged", "rnn")
 
@@ -39,6 +39,7 @@ class StageSettings:
     rnn_final_ratio: int = 100
 
     def __post_init__(self) -> None:
+        check_types(self)
         checks = [
             (1 <= self.n_max <= 200, "n_max must be in 1..200"),
             (1 <= self.max_channels <= 16, "max_channels must be in 1..16"),
@@ -57,6 +58,11 @@ class StageSettings:
                 raise ValueError(message)
         for name in ("primal_P", "dual_P", "dual_l"):
             object.__setattr__(self, name, tuple(sorted(float(v) for v in getattr(self, name))))
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> StageSettings:
+        """Stage settings from JSON (lists for the grids); unknown names are an error."""
+        return _stage_settings(d)
 
     @property
     def sweep(self) -> tuple[int, ...]:
@@ -185,4 +191,5 @@ def _stage_settings(d: dict[str, Any]) -> StageSettings:
     unknown = set(d) - known
     if unknown:
         raise ValueError(f"unknown stage settings: {', '.join(sorted(unknown))}")
-    return StageSettings(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+    return StageSettings(**{k: tuple(v) if isinstance(v, list | tuple) else v
+                            for k, v in d.items()})

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import zipfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -173,10 +174,6 @@ def _one_group(labels: list) -> None:
         entry["group"] = "part01"
 
 
-def _known_bug(reason: str):
-    return pytest.mark.xfail(strict=True, reason=reason)
-
-
 # (case, body change, or a word for a dataset made for the case, status, problem field)
 BAD_SUBMISSIONS = [
     ("unknown dataset", {"dataset_id": "00000000-0000-4000-8000-000000000000"}, 404, None),
@@ -189,26 +186,24 @@ BAD_SUBMISSIONS = [
     ("invalid procedure", {"procedure": "deep"}, 422, "procedure"),
     ("negative seed", {"seed": -1}, 422, "seed"),
     ("no recordings", "empty", 422, "dataset_id"),
-    ("one group only", "one group", 422, None),
+    ("one group only", "one group", 422, "dataset_id"),
+    ("invalid stage setting", {"stage_settings": {"n_max": 0}}, 422, "stage_settings"),
+    ("non-integer setting", {"settings": {"seeds": 1.5}}, 422, "settings"),
+    ("non-list grid", {"stage_settings": {"primal_P": 5}}, 422, "stage_settings"),
+    ("string grid", {"stage_settings": {"primal_P": "abc"}}, 422, "stage_settings"),
+    ("fractional n_max", {"stage_settings": {"n_max": 2.5}}, 422, "stage_settings"),
+    ("settings key in stage settings", {"settings": {"stage": 1}}, 422, "settings"),
+    ("baseline longer than recordings", {"settings": {"baseline_samples": 1000000}}, 422,
+     "dataset_id"),
     ("extra top-level field", {"priority": "high"}, 422, "priority"),
     ("traversal model name", {"model_name": "../x"}, 422, "model_name"),
     ("blank model name", {"model_name": ""}, 422, "model_name"),
     ("no event", {"event": ""}, 422, "event"),
 ]
-KNOWN_BUGS = [
-    pytest.param("invalid stage setting", {"stage_settings": {"n_max": 0}}, 422,
-                 "stage_settings", id="invalid stage setting", marks=_known_bug(
-                     "api/jobs/service.py job_spec guesses the field from the message; "
-                     "'n_max must be in 1..200' has no 'stage' in it, so field='settings'")),
-    pytest.param("non-integer setting", {"settings": {"seeds": 1.5}}, 422, "settings",
-                 id="non-integer setting", marks=_known_bug(
-                     "core.config.Settings checks ranges, not types: seeds=1.5 is accepted "
-                     "(202) and every unit then raises TypeError, failing the job")),
-]
 
 
 @pytest.mark.parametrize(("case", "change", "status", "field"),
-                         [pytest.param(*b, id=b[0]) for b in BAD_SUBMISSIONS] + KNOWN_BUGS)
+                         [pytest.param(*b, id=b[0]) for b in BAD_SUBMISSIONS])
 def test_bad_submissions_get_a_problem_and_change_nothing(service, snap_folder, case, change,
                                                           status, field):
     app, client, auth, auth_b = service
@@ -371,3 +366,13 @@ def test_a_quick_job_runs_to_success_with_the_local_executors_result(service, sn
     expected, _, _ = LocalExecutor(1).run(spec, data)
     del result["timings"]
     assert json.dumps(result, sort_keys=True) == json.dumps(expected, sort_keys=True)
+
+
+def test_the_default_model_name_is_a_safe_name_made_from_the_event_label():
+    from api.jobs.schemas import MODEL_NAME
+    from api.jobs.service import default_model_name
+
+    for label, name in (("snap", "snap"), ("../snap motion", "snap-motion"), ("///", "model"),
+                        ("x" * 300, "x" * 100)):
+        assert default_model_name(label) == name
+        assert re.fullmatch(MODEL_NAME, name)
