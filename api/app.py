@@ -38,6 +38,7 @@ def create_app(settings: ServiceSettings | None = None, job_events=None) -> Fast
     jobs; ``transient serve`` passes its executor's (``workers.runtime``)."""
     from api.datasets.router import router as datasets
     from api.jobs.router import router as jobs
+    from api.models.router import router as models
 
     settings = settings or ServiceSettings()
     app = FastAPI(title="Transient", version="0.1.0",
@@ -84,4 +85,5 @@ def create_app(settings: ServiceSettings | None = None, job_events=None) -> Fast
 
     app.include_router(datasets)
     app.include_router(jobs)
+    app.include_router(models)
     return app

@@ -140,7 +140,8 @@ def main() -> None:
         results += [j["result"] for j in jobs]
         rows.append(summary("embedded local pool over HTTP (SQLite)", n, jobs, local[n]))
 
-    same = {json.dumps({k: v for k, v in r.items() if k != "timings"}, sort_keys=True)
+    same = {json.dumps({k: v for k, v in r.items() if k not in ("timings", "model")},
+                       sort_keys=True)
             for r in results}
     assert len(same) == 1, "results differ between executors"
     print(f"machine: {machine()}\n")

@@ -1,8 +1,10 @@
-"""The bundle zip of SPEC §4: manifest.json, model.npz, test_vectors.npz, README.txt.
+"""The bundle zip of SPEC §4: manifest.json, model.npz, model.onnx, test_vectors.npz, README.txt.
 
+``model.onnx`` (:mod:`core.onnx_export`) scores preprocessed windows as the numpy runtime
+does, for controllers that run ONNX rather than Python; :func:`read_bundle` ignores it.
 Writing is deterministic (fixed member order and timestamps, arrays serialised without
-pickles), so the same detector and manifest give byte-identical bundles. Reading uses
-numpy alone with ``allow_pickle=False``.
+pickles, a deterministic ONNX model), so the same detector and manifest give byte-identical
+bundles. Reading uses numpy alone with ``allow_pickle=False``.
 """
 
 from __future__ import annotations
@@ -107,7 +109,31 @@ Run it with numpy alone:
 A score at sample s belongs to the window anchored at s - npost. Preprocessing
 (offset removal "{offset}", per-channel scale) is applied inside the detector on raw
 samples. test_vectors.npz holds preprocessed windows and their expected scores.
+
+Or run model.onnx, e.g. with onnxruntime. Its input "windows" is float32
+[batch, window, channels]: {length} samples (npre+1+npost) of the channels {channels},
+in that order, after the preprocessing of manifest.json (offset removal, per-channel scale);
+its output "scores" [batch] are the detector's scores (> decision_threshold: transient):
+
+    import numpy as np, onnxruntime
+    session = onnxruntime.InferenceSession("model.onnx")
+    X, anchors = detector.windows(recording)    # preprocessed, channel by channel
+    windows = X.reshape(len(X), {n_channels}, {length}).transpose(0, 2, 1).astype(np.float32)
+    scores = session.run(["scores"], {{"windows": windows}})[0]   # score of sample anchors + npost
 """
+
+
+def onnx_entry(detector: Detector) -> dict[str, Any]:
+    # onnx is needed to write a bundle, never to read one (numpy alone runs it)
+    from .onnx_export import onnx_manifest_entry
+
+    return onnx_manifest_entry(detector)
+
+
+def onnx_model(detector: Detector) -> bytes:
+    from .onnx_export import detector_to_onnx
+
+    return detector_to_onnx(detector)
 
 
 def write_bundle(
@@ -123,7 +149,12 @@ def write_bundle(
     created_at) to the runtime fields; ``test_windows`` are preprocessed windows whose
     expected scores are stored beside them.
     """
-    full = {"format": FORMAT, **(manifest or {}), **detector_manifest(detector)}
+    full = {
+        "format": FORMAT,
+        **(manifest or {}),
+        **detector_manifest(detector),
+        "onnx": onnx_entry(detector),
+    }
     if test_windows is None:
         test_windows = np.empty((0, detector.window_length * len(detector.channels)))
     test_windows = np.asarray(test_windows, dtype=np.float64)
@@ -138,11 +169,14 @@ def write_bundle(
         n_columns=len(detector.dataset_channels),
         columns=", ".join(detector.dataset_channels),
         offset=detector.preprocessing.offset,
+        length=detector.window_length,
+        n_channels=len(detector.channels),
     )
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w") as zf:
         _zip_member(zf, "manifest.json", json.dumps(full, indent=1, sort_keys=True).encode())
         _zip_member(zf, "model.npz", npz_bytes(detector.params))
+        _zip_member(zf, "model.onnx", onnx_model(detector))
         _zip_member(zf, "test_vectors.npz", npz_bytes(vectors))
         _zip_member(zf, "README.txt", readme.encode())
     payload = buffer.getvalue()

@@ -37,6 +37,30 @@ def worker_name() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
+def bookkeeping_engine(url: str):
+    """The engine of a unit runner, tuned for many tiny transactions per unit.
+
+    No pre-ping: a connection the server dropped fails its first statement, and every
+    transaction here is retried (``in_transaction``); a ping would cost one more round trip
+    per transaction. On PostgreSQL, ``synchronous_commit = off`` for these sessions only:
+    a commit returns before its WAL is flushed, and a server crash can lose the last few
+    milliseconds of them — which this protocol survives by design (a lost claim leaves the
+    unit claimable, a lost record lets its lease expire and the unit run again with the
+    same record). Stage transitions and registered versions are made durable by the reducer
+    (``SET LOCAL synchronous_commit = on``), as are all the API's own transactions.
+    """
+    from sqlalchemy import event
+
+    engine = make_engine(url, pool_pre_ping=False)
+    if engine.dialect.name == "postgresql":
+        @event.listens_for(engine, "connect")
+        def _relaxed(dbapi_connection, _record) -> None:
+            with dbapi_connection.cursor() as cursor:
+                cursor.execute("SET synchronous_commit = off")
+            dbapi_connection.commit()
+    return engine
+
+
 class Heartbeat:
     """Renews a claim's lease every ``lease_s / 3`` while the unit runs. (A lost lease or a
     stopped job is only logged: the unit is short, and its record is valid either way.)"""
@@ -77,7 +101,7 @@ class UnitRunner:
         self.settings = settings
         self.after_advance = after_advance
         self.name = name or worker_name()
-        self.engine = make_engine(settings.effective_database_url)
+        self.engine = bookkeeping_engine(settings.effective_database_url)
         self.sessions = make_sessionmaker(self.engine)
         self.store = ArtifactStore(settings.effective_artifacts_dir)
         self.cache = PreparedCache(self.store)
@@ -110,9 +134,11 @@ class UnitRunner:
             in_transaction(self.sessions, lambda s: lifecycle.fail_claim(s, claim, reason))
             return True
         seconds = time.perf_counter() - start
-        in_transaction(self.sessions, lambda s: lifecycle.record(s, claim, record, seconds))
+        unfinished = in_transaction(self.sessions,
+                                    lambda s: lifecycle.record(s, claim, record, seconds))
         self.units_run += 1
-        self.reduce(claim.job_id)
+        if unfinished == 0:  # the stage's last record: reduce it (the supervisor would too)
+            self.reduce(claim.job_id)
         return True
 
     def reduce(self, job_id: str) -> str | None:

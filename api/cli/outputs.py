@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from datetime import UTC, datetime
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 from rich.console import Console
@@ -11,31 +10,16 @@ from rich.console import Console
 from core.preparation import PreparedData
 
 
-def package_version() -> str:
-    try:
-        return version("transient")
-    except PackageNotFoundError:
-        return "unknown"
+def file_sha256s(directory: Path, data: PreparedData) -> list[str]:
+    """The sha256 of every recording file of a folder dataset (sorted)."""
+    import hashlib
 
-
-def bundle_manifest(result: dict, data: PreparedData) -> dict:
-    """Manifest fields beyond the runtime's: metrics, provenance, creation time."""
-    return {
-        "validation": result["selected"]["validation"],
-        "threshold_baseline": result["selected"]["threshold_baseline"],
-        "provenance": {
-            "prepared_digest": data.digest,
-            "dataset": data.dataset.name,
-            "recordings": [r.name for r in data.dataset],
-            "config": result["spec"],
-            "package_version": package_version(),
-        },
-        "created_at": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-    }
+    return sorted(hashlib.file_digest((directory / r.name).open("rb"), "sha256").hexdigest()
+                  for r in data.dataset)
 
 
 def write_outputs(result: dict, history: dict, data: PreparedData, *, bundle: Path | None,
-                  report: Path | None, console: Console) -> None:
+                  report: Path | None, console: Console, directory: Path) -> None:
     import numpy as np
 
     from core.bundle import write_bundle
@@ -44,7 +28,14 @@ def write_outputs(result: dict, history: dict, data: PreparedData, *, bundle: Pa
     final = history["final"]["final"]
     detector = detector_from_record(final)
     if bundle:
-        write_bundle(detector, bundle, manifest=bundle_manifest(result, data),
+        from core.release import release_manifest
+        from core.runtime import measure_latency
+
+        manifest = release_manifest(
+            result, data, created_at=datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            recordings=file_sha256s(directory, data), dataset_id=data.dataset.name,
+            latency=measure_latency(detector))
+        write_bundle(detector, bundle, manifest=manifest,
                      test_windows=np.asarray(final["test_windows"]))
         console.print(f"bundle written to {bundle}")
     if report:

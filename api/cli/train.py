@@ -78,5 +78,6 @@ def run(args: argparse.Namespace) -> int:
                   f"worker(s) in {result['timings']['total_s']:.1f} s")
     if args.json:
         args.json.write_text(json.dumps(result, indent=1) + "\n")
-    write_outputs(result, history, data, bundle=args.out, report=args.report, console=console)
+    write_outputs(result, history, data, bundle=args.out, report=args.report, console=console,
+                  directory=args.directory)
     return 0

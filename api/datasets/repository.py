@@ -6,16 +6,11 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from api.db import Dataset, Recording
-from api.errors import NotFound
+from api.db.scoping import owned
 
 
 def dataset(session: Session, workspace_id: str, dataset_id: str) -> Dataset:
-    """The workspace's dataset; another workspace's answers exactly like a missing one."""
-    found = session.scalar(select(Dataset).where(Dataset.id == dataset_id,
-                                                 Dataset.workspace_id == workspace_id))
-    if found is None:
-        raise NotFound("no such dataset in this workspace")
-    return found
+    return owned(session, Dataset, workspace_id, dataset_id, "dataset")
 
 
 def datasets(session: Session, workspace_id: str) -> list[Dataset]:
@@ -29,11 +24,7 @@ def dataset_named(session: Session, workspace_id: str, name: str) -> Dataset | N
 
 
 def recording(session: Session, workspace_id: str, recording_id: str) -> Recording:
-    found = session.scalar(select(Recording).where(Recording.id == recording_id,
-                                                   Recording.workspace_id == workspace_id))
-    if found is None:
-        raise NotFound("no such recording in this workspace")
-    return found
+    return owned(session, Recording, workspace_id, recording_id, "recording")
 
 
 def recordings(session: Session, workspace_id: str, dataset_id: str) -> list[Recording]:

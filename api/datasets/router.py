@@ -26,15 +26,22 @@ def limits(request: Request) -> FormLimits:
 
 
 @asynccontextmanager
-async def uploaded_file(request: Request, db, workspace_id: str, dataset_id: str,
-                        store) -> AsyncIterator[tuple]:
-    """The workspace's dataset and the parsed multipart form holding a ``file`` part."""
-    dataset = repository.dataset(db, workspace_id, dataset_id)
+async def uploaded_form(request: Request, db, store) -> AsyncIterator:
+    """The parsed multipart form of the request, holding a ``file`` part (422 without)."""
     db.commit()  # SQLite: release the write lock (BEGIN IMMEDIATE) while the body streams in
     async with parse_form(request, store=store, file_fields=("file",),
                           limits=limits(request)) as form:
         if "file" not in form.files:
             raise service.Unprocessable("the multipart field 'file' is required", field="file")
+        yield form
+
+
+@asynccontextmanager
+async def uploaded_file(request: Request, db, workspace_id: str, dataset_id: str,
+                        store) -> AsyncIterator[tuple]:
+    """The workspace's dataset and the parsed multipart form holding a ``file`` part."""
+    dataset = repository.dataset(db, workspace_id, dataset_id)
+    async with uploaded_form(request, db, store) as form:
         yield dataset, form
 
 

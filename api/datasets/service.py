@@ -224,9 +224,10 @@ def referenced_blobs(session: Session) -> set[str]:
     """Every content address a row still refers to (what the sweeper must keep)."""
     from sqlalchemy import select
 
-    from api.db import Job
+    from api.db import Job, ModelVersion
 
     rows = [*session.execute(select(Recording.sha256, Recording.array_sha256)),
             *session.execute(select(Job.prepared_sha256, Job.samples_sha256, Job.result_sha256,
-                                    Job.report_sha256))]
+                                    Job.report_sha256)),
+            *session.execute(select(ModelVersion.bundle_sha256))]
     return {sha for row in rows for sha in row if sha is not None}

@@ -199,6 +199,8 @@ class Job(Base):
     stage_count: Mapped[int] = mapped_column(Integer)
     prepared_sha256: Mapped[str] = mapped_column(String(64))
     samples_sha256: Mapped[str] = mapped_column(String(64))
+    #: the raw sha256 of every recording the job was submitted with (its lineage)
+    recordings: Mapped[list[Any]] = mapped_column(default=list)
     result_sha256: Mapped[str | None] = mapped_column(String(64), default=None)
     report_sha256: Mapped[str | None] = mapped_column(String(64), default=None)
     error: Mapped[str | None] = mapped_column(Text, default=None)
@@ -246,3 +248,57 @@ class JobUnit(Base):
 
     def __repr__(self) -> str:
         return f"JobUnit({self.stage}:{self.key}, status={self.status!r})"
+
+
+class Model(Base):
+    """A named detector of a workspace; its versions are numbered 1, 2, … without gaps.
+
+    ``latest_version`` is the counter: a new version takes ``latest_version + 1`` under
+    this row's lock, so two jobs finishing at once get different numbers.
+    """
+
+    __tablename__ = "models"
+    __table_args__ = (UniqueConstraint("workspace_id", "name"),)
+
+    id: Mapped[str] = mapped_column(String(36), primary_key=True, default=new_id)
+    workspace_id: Mapped[str] = mapped_column(
+        String(36), ForeignKey("workspaces.id", ondelete="CASCADE"))
+    name: Mapped[str] = mapped_column(String(100))
+    latest_version: Mapped[int] = mapped_column(Integer, default=0)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class ModelVersion(Base):
+    """One immutable version: the job that made it, its lineage, metrics and bundle."""
+
+    __tablename__ = "model_versions"
+    __table_args__ = (UniqueConstraint("model_id", "version"), Index(None, "workspace_id"))
+
+    id: Mapped[str] = mapped_column(String(36), primary_key=True, default=new_id)
+    model_id: Mapped[str] = mapped_column(String(36), ForeignKey("models.id",
+                                                                 ondelete="CASCADE"))
+    workspace_id: Mapped[str] = mapped_column(
+        String(36), ForeignKey("workspaces.id", ondelete="CASCADE"))
+    version: Mapped[int] = mapped_column(Integer)
+    job_id: Mapped[str] = mapped_column(String(36), ForeignKey("jobs.id", ondelete="RESTRICT"),
+                                        unique=True)
+    dataset_id: Mapped[str] = mapped_column(String(36))
+    kind: Mapped[str] = mapped_column(String(32))
+    selected: Mapped[dict[str, Any]] = mapped_column()
+    lineage: Mapped[dict[str, Any]] = mapped_column()
+    bundle_sha256: Mapped[str] = mapped_column(String(64))
+    bundle_bytes: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class ModelAlias(Base):
+    """A movable name (e.g. ``production``) for one version of a model."""
+
+    __tablename__ = "model_aliases"
+
+    model_id: Mapped[str] = mapped_column(String(36), ForeignKey("models.id",
+                                                                 ondelete="CASCADE"),
+                                          primary_key=True)
+    alias: Mapped[str] = mapped_column(String(100), primary_key=True)
+    version: Mapped[int] = mapped_column(Integer)
+    updated_at: Mapped[datetime] = mapped_column(default=utcnow, onupdate=utcnow)

@@ -95,15 +95,25 @@ def renew(session: Session, claim: Claim, lease_s: float) -> bool:
     return bool(held) and status == "running"
 
 
-def record(session: Session, claim: Claim, result: dict[str, Any], seconds: float) -> bool:
+def record(session: Session, claim: Claim, result: dict[str, Any], seconds: float) -> int:
     """Store the unit's record unless it already has one (records are deterministic, so a
-    second run's record is the same); True if this call stored it."""
+    second run's record is the same). Returns how many units of its stage are still
+    unfinished after it, or -1 if the record was there already.
+
+    The job row is locked first, so the recorders of one job take turns: of two units
+    finishing at once, the second one sees the first one's record, and exactly the last
+    recorder of a stage sees 0 and reduces it."""
+    session.scalars(select(Job.id).where(Job.id == claim.job_id).with_for_update()).one()
     stored = session.execute(
         update(JobUnit).where(JobUnit.id == claim.unit_id,
                               JobUnit.status.in_(("pending", "running")))
         .values(status="done", record=result, seconds=seconds, finished_at=utcnow(),
                 lease_until=None, token=None)).rowcount
-    return bool(stored)
+    if not stored:
+        return -1
+    return session.scalar(select(func.count()).where(
+        JobUnit.job_id == claim.job_id, JobUnit.stage == claim.stage,
+        JobUnit.status != "done"))
 
 
 def _over_cap(unit: JobUnit, max_deliveries: int) -> None:

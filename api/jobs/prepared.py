@@ -32,8 +32,10 @@ def recording_names(rows: list[Recording]) -> list[str]:
                                                                            strict=True)]
 
 
-def load_dataset(session: Session, store: ArtifactStore, dataset: Dataset) -> CoreDataset:
-    """The dataset's recordings as a ``core`` dataset, arrays memory-mapped from the store.
+def load_dataset(session: Session, store: ArtifactStore,
+                 dataset: Dataset) -> tuple[CoreDataset, list[str]]:
+    """The dataset's recordings as a ``core`` dataset, arrays memory-mapped from the store,
+    and the sha256 of each recording's upload (sorted: the job's lineage).
 
     Raises ValueError (e.g. ``RecordingError``) when the dataset holds no recordings."""
     rows = list(session.scalars(select(Recording).where(Recording.dataset_id == dataset.id)
@@ -44,7 +46,7 @@ def load_dataset(session: Session, store: ArtifactStore, dataset: Dataset) -> Co
         events = tuple(Event(e["label"], int(e["index"])) for e in row.events)
         recordings.append(CoreRecording(name, data, tuple(row.channels), row.sample_rate_hz,
                                         row.group, events))
-    return CoreDataset(tuple(recordings), dataset.name)
+    return CoreDataset(tuple(recordings), dataset.name), sorted(r.sha256 for r in rows)
 
 
 def store_prepared(store: ArtifactStore, data: PreparedData) -> tuple[str, str]:

@@ -15,14 +15,16 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 
-from sqlalchemy import func, select
+from sqlalchemy import func, select, text
 from sqlalchemy.orm import Session, sessionmaker
 
 from api.db import Job, JobUnit, read_only, transaction
 from api.db.models import utcnow
+from api.models.registry import register_version
 from api.storage import ArtifactStore
 from core.preparation import PreparedData
-from core.search import JobSpec, Stage, assemble, next_stage
+from core.runtime import measure_latency
+from core.search import JobSpec, Stage, assemble, detector_from_record, next_stage
 from core.search.plan import History
 
 LoadPrepared = Callable[[str], PreparedData]
@@ -64,7 +66,11 @@ def stage_seconds(session: Session, job_id: str) -> dict[str, float]:
 def advance(sessions: sessionmaker[Session], store: ArtifactStore, load: LoadPrepared,
             job_id: str) -> str | None:
     """Reduce the job's current stage if it is complete. Returns what was applied:
-    the next stage's name, ``"succeeded"``, or None (not complete, or another won)."""
+    the next stage's name, ``"succeeded"``, or None (not complete, or another won).
+
+    After the last stage the job's detector is registered as the next version of its
+    model in the same transaction that marks the job succeeded (``api.models.registry``).
+    """
     with read_only(sessions) as session:
         job = session.get(Job, job_id)
         if job is None or job.status != "running" or unfinished(session, job_id, job.stage):
@@ -73,8 +79,15 @@ def advance(sessions: sessionmaker[Session], store: ArtifactStore, load: LoadPre
         records = history(session, job_id)
     spec, data = JobSpec.from_dict(spec_dict), load(prepared)
     following = next_stage(spec, data, records)
-    result = None if following is not None else assemble(spec, data, records)
+    result = latency = None
+    if following is None:
+        result = assemble(spec, data, records)
+        latency = measure_latency(detector_from_record(records["final"]["final"]))
     with transaction(sessions) as session:
+        if session.get_bind().dialect.name == "postgresql":
+            # a worker's bookkeeping commits asynchronously; a stage transition or a
+            # registered version must be durable once it is visible
+            session.execute(text("SET LOCAL synchronous_commit = on"))
         job = session.scalars(select(Job).where(Job.id == job_id).with_for_update()).one()
         if job.status != "running" or job.stage != stage or unfinished(session, job_id, stage):
             return None
@@ -86,6 +99,9 @@ def advance(sessions: sessionmaker[Session], store: ArtifactStore, load: LoadPre
         result["timings"] = {"stages_s": stage_seconds(session, job_id),
                              "total_s": round((job.finished_at - job.started_at)
                                               .total_seconds(), 3)}
+        version = register_version(session, store, job, result, records["final"]["final"],
+                                   data, latency)
+        result["model"] = {"name": job.model_name, "version": version.version}
         job.result_sha256 = store.put_bytes(json.dumps(result, indent=1).encode()).sha256
         job.status = "succeeded"
         return "succeeded"

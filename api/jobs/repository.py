@@ -8,16 +8,11 @@ from sqlalchemy import case, func, select
 from sqlalchemy.orm import Session
 
 from api.db import Job, JobUnit
-from api.errors import NotFound
+from api.db.scoping import owned
 
 
 def job(session: Session, workspace_id: str, job_id: str) -> Job:
-    """The workspace's job; another workspace's answers exactly like a missing one."""
-    found = session.scalar(select(Job).where(Job.id == job_id,
-                                             Job.workspace_id == workspace_id))
-    if found is None:
-        raise NotFound("no such job in this workspace")
-    return found
+    return owned(session, Job, workspace_id, job_id, "job")
 
 
 def jobs(session: Session, workspace_id: str, status: str | None = None,

@@ -26,9 +26,9 @@ def _events(request: Request) -> service.JobEvents:
 def submit_job(body: JobCreate, request: Request, response: Response,
                ws: deps.CurrentWorkspace, db: deps.DbSession, store: deps.Store):
     """Submit a search; 202 with the job (``queued`` or ``running``) and its Location."""
-    spec, data = service.prepare(db, store, ws.id, body)
+    submission = service.prepare(db, store, ws.id, body)
     db.commit()  # SQLite: no write lock held while the prepared data is stored
-    job = service.submit(db, store, ws.id, body, spec, data,
+    job = service.submit(db, store, ws.id, body, submission,
                          request.app.state.settings.max_running_jobs)
     db.commit()
     _events(request).submitted()

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import re
+from dataclasses import dataclass
 
 from sqlalchemy.orm import Session
 
@@ -48,13 +49,22 @@ def job_spec(body: JobCreate) -> JobSpec:
         raise Unprocessable(f"invalid job spec: {exc}", field="settings") from None
 
 
+@dataclass(frozen=True)
+class Submission:
+    """A validated submission: its spec, prepared data and the recordings' sha256."""
+
+    spec: JobSpec
+    data: PreparedData
+    recordings: list[str]
+
+
 def prepare(session: Session, store: ArtifactStore, workspace_id: str,
-            body: JobCreate) -> tuple[JobSpec, PreparedData]:
+            body: JobCreate) -> Submission:
     """The spec and the prepared data of a submission (422 if the search cannot run)."""
     dataset = datasets.dataset(session, workspace_id, body.dataset_id)
     spec = job_spec(body)
     try:
-        recordings = load_dataset(session, store, dataset)
+        recordings, shas = load_dataset(session, store, dataset)
     except RecordingError as exc:
         raise Unprocessable(f"the dataset cannot be trained on: {exc}",
                             field="dataset_id") from None
@@ -66,7 +76,7 @@ def prepare(session: Session, store: ArtifactStore, workspace_id: str,
     except ValueError as exc:
         raise Unprocessable(f"the dataset cannot be trained on: {exc}",
                             field="dataset_id") from None
-    return spec, data
+    return Submission(spec, data, shas)
 
 
 def default_model_name(event: str) -> str:
@@ -76,13 +86,15 @@ def default_model_name(event: str) -> str:
 
 
 def submit(session: Session, store: ArtifactStore, workspace_id: str, body: JobCreate,
-           spec: JobSpec, data: PreparedData, max_running: int) -> Job:
+           submission: Submission, max_running: int) -> Job:
+    spec, data = submission.spec, submission.data
     first = first_stage(spec, data)
     prepared, samples = store_prepared(store, data)
     job = Job(workspace_id=workspace_id, dataset_id=body.dataset_id,
               model_name=body.model_name or default_model_name(spec.event), spec=spec.to_dict(),
               stage=first.name, stage_count=len(stage_names(spec)),
-              prepared_sha256=prepared, samples_sha256=samples)
+              prepared_sha256=prepared, samples_sha256=samples,
+              recordings=submission.recordings)
     session.add(job)
     session.flush()
     add_stage(session, job, first)

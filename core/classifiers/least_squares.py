@@ -18,10 +18,15 @@ def _weighted_least_squares(
     Solved as the least-squares problem min ‖√C (Y − X̃ŵ)‖² (S eq. 4) by an SVD-based
     ``lstsq`` instead of forming X̃ᵀCX̃: the normal equations square the condition number,
     and when X̃ᵀCX̃ is singular ``lstsq`` returns the minimum-norm minimiser of eq. (4).
+    Singular values below eps·max(n, D+1) of the largest count as zero (numpy's default):
+    with offset removal ``window`` every channel's window mean is 0 only up to rounding
+    (~1e-16), and keeping that direction gave coefficients of ~1e12 whose scores were
+    rounding noise (~1e-2) and could not be reproduced in float32 (model.onnx).
     """
     root = np.sqrt(costs)
     design = np.hstack([X, np.ones((X.shape[0], 1))]) * root[:, None]
-    solution, *_ = scipy.linalg.lstsq(design, y_pm * root, lapack_driver="gelsd")
+    cutoff = np.finfo(np.float64).eps * max(design.shape)
+    solution, *_ = scipy.linalg.lstsq(design, y_pm * root, cond=cutoff, lapack_driver="gelsd")
     return solution[:-1].copy(), float(solution[-1])
 
 

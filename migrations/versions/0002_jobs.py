@@ -30,6 +30,7 @@ def upgrade() -> None:
         sa.Column("stage_count", sa.Integer(), nullable=False),
         sa.Column("prepared_sha256", sa.String(length=64), nullable=False),
         sa.Column("samples_sha256", sa.String(length=64), nullable=False),
+        sa.Column("recordings", sa.JSON(), nullable=False),
         sa.Column("result_sha256", sa.String(length=64), nullable=True),
         sa.Column("report_sha256", sa.String(length=64), nullable=True),
         sa.Column("error", sa.Text(), nullable=True),

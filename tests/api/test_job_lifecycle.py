@@ -125,8 +125,12 @@ def test_a_record_is_stored_once_and_a_second_one_changes_nothing(env):
     assert held.status == "running" and held.token == claim.token and held.worker == "w1"
     assert held.lease_until > utcnow() + timedelta(seconds=20)
 
-    assert env.tx(lambda s: lifecycle.record(s, claim, {"cost": 1.0, "costs": [1.0]}, 0.5))
-    assert not env.tx(lambda s: lifecycle.record(s, claim, {"cost": 9.0}, 7.0))
+    total = env.tx(lambda s: s.scalar(select(func.count()).where(
+        JobUnit.job_id == job_id, JobUnit.stage == "channels")))
+    # the stage's units still unfinished after this one, then "already recorded"
+    assert env.tx(lambda s: lifecycle.record(s, claim, {"cost": 1.0, "costs": [1.0]},
+                                             0.5)) == total - 1
+    assert env.tx(lambda s: lifecycle.record(s, claim, {"cost": 9.0}, 7.0)) == -1
     stored = env.unit(claim.unit_id)
     assert stored.status == "done" and stored.record == {"cost": 1.0, "costs": [1.0]}
     assert stored.seconds == 0.5 and stored.token is None and stored.lease_until is None
@@ -281,11 +285,11 @@ def test_exactly_one_of_concurrent_reducers_applies_the_next_stage(env):
     data = cache.get(claims[0].prepared_sha256)
     records = {c.unit_id: run_unit(spec, data, Unit.from_dict(c.unit)) for c in claims}
     for c in claims[:-1]:
-        assert env.tx(lambda s, c=c: lifecycle.record(s, c, records[c.unit_id], 0.1))
+        assert env.tx(lambda s, c=c: lifecycle.record(s, c, records[c.unit_id], 0.1)) >= 1
     # one unit is still running: the stage is not complete
     assert advance(env.sessions, store, cache.get, job_id) is None
     last = claims[-1]
-    assert env.tx(lambda s: lifecycle.record(s, last, records[last.unit_id], 0.1))
+    assert env.tx(lambda s: lifecycle.record(s, last, records[last.unit_id], 0.1)) == 0
 
     barrier = threading.Barrier(4)
     results: list = []

@@ -365,6 +365,7 @@ def test_a_quick_job_runs_to_success_with_the_local_executors_result(service, sn
     data = PreparedData.build(load_folder(snap_folder), spec.event, spec.settings, spec.seed)
     expected, _, _ = LocalExecutor(1).run(spec, data)
     del result["timings"]
+    assert result.pop("model") == {"name": "snap", "version": 1}  # the registration
     assert json.dumps(result, sort_keys=True) == json.dumps(expected, sort_keys=True)
 
 

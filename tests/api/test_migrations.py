@@ -18,7 +18,8 @@ from api.db.session import READ_ONLY
 
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
-TABLES = {"workspaces", "api_keys", "datasets", "recordings", "jobs", "job_units"}
+TABLES = {"workspaces", "api_keys", "datasets", "recordings", "jobs", "job_units", "models",
+          "model_versions", "model_aliases"}
 
 
 def differences(url: str) -> list:
@@ -49,7 +50,7 @@ def test_the_models_define_the_expected_tables():
 def test_upgrade_head_on_an_empty_database_matches_the_models(database_url):
     assert migrate.current(database_url) is None
     migrate.upgrade(database_url)
-    assert migrate.current(database_url) == migrate.head() == "0002"
+    assert migrate.current(database_url) == migrate.head() == "0003"
     assert tables(database_url) == TABLES | {"alembic_version"}
     assert differences(database_url) == []
     migrate.upgrade(database_url)  # idempotent

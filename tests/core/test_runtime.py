@@ -124,7 +124,9 @@ def test_bundle_round_trip_is_byte_identical_and_reproduces_scores(kind, tmp_pat
     np.testing.assert_array_equal(loaded.score_windows(vectors["windows"]), vectors["scores"])
     with zipfile.ZipFile(io.BytesIO(first)) as zf:
         names = zf.namelist()
-        assert names == ["manifest.json", "model.npz", "test_vectors.npz", "README.txt"]
+        assert names == [
+            "manifest.json", "model.npz", "model.onnx", "test_vectors.npz", "README.txt"
+        ]
         assert "Detector" in zf.read("README.txt").decode()
 
 

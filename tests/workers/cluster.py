@@ -43,7 +43,10 @@ def zip_folder(folder: Path, out: Path) -> Path:
 
 
 def without_timings(result: dict) -> str:
-    return json.dumps({k: v for k, v in result.items() if k != "timings"}, sort_keys=True)
+    """The search's result as canonical JSON, without its timings and its registration
+    (``model``: the version number depends on what ran before, not on the search)."""
+    return json.dumps({k: v for k, v in result.items() if k not in ("timings", "model")},
+                      sort_keys=True)
 
 
 class RedisServer:

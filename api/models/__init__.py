@@ -1,0 +1,1 @@
+"""The model registry: versions registered by succeeded jobs, aliases, bundles, detection."""

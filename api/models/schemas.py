@@ -1,0 +1,64 @@
+"""Request and response bodies of the model routes (SPEC §5)."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+ALIAS = r"^[A-Za-z][A-Za-z0-9._-]{0,99}$"
+
+
+class AliasSet(BaseModel):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"version": 3}]})
+
+    version: int = Field(ge=1)
+
+
+class AliasOut(BaseModel):
+    model: str
+    alias: str
+    version: int
+    updated_at: datetime
+
+
+class VersionOut(BaseModel):
+    """One immutable version: what was selected, how it validated, where it came from."""
+
+    model: str
+    version: int
+    kind: str
+    job_id: str
+    dataset_id: str
+    selected: dict[str, Any]
+    lineage: dict[str, Any]
+    bundle: dict[str, Any]
+    aliases: list[str]
+    created_at: datetime
+
+
+class ModelOut(BaseModel):
+    name: str
+    latest_version: int
+    aliases: dict[str, int]
+    created_at: datetime
+
+
+class Detection(BaseModel):
+    index: int
+    t: float
+    score: float
+
+
+class DetectOut(BaseModel):
+    """Where the detector fires on the uploaded recording; with events in the upload, the
+    stream-replay outcome too (hits, false alarms, misses, delays; SPEC §3) and the same
+    for the threshold baseline, with the ms the detector saved."""
+
+    model: str
+    version: int
+    samples: int
+    detections: list[Detection]
+    stream: dict[str, Any] | None
+    threshold_baseline: dict[str, Any] | None

@@ -1,0 +1,86 @@
+"""Running a released detector on one recording, as the server and `transient detect` do:
+the columns matched by name, the detections of the manifest's replay mode, and — when the
+recording carries events of the detector's label — the stream-replay outcome (SPEC §3)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from .evaluation import (
+    ThresholdBaseline,
+    classify_detections,
+    horizon_samples,
+    summarise_replay,
+    threshold_replay,
+)
+from .recordings import Recording
+from .runtime import Detector, detections
+
+
+def columns_for(detector: Detector, recording: Recording) -> np.ndarray:
+    """The recording's samples in the detector's column order (ValueError if one lacks)."""
+    missing = [c for c in detector.dataset_channels if c not in recording.channels]
+    if missing:
+        raise ValueError(f"the recording lacks the detector's channels {missing}; it has "
+                         f"{list(recording.channels)}")
+    if recording.sample_rate_hz != detector.sample_rate_hz:
+        raise ValueError(f"the recording is sampled at {recording.sample_rate_hz} Hz, the "
+                         f"detector at {detector.sample_rate_hz} Hz")
+    order = [recording.channels.index(c) for c in detector.dataset_channels]
+    return np.asarray(recording.data)[:, order]
+
+
+def baseline_of(detector: Detector, manifest: Mapping[str, Any]) -> ThresholdBaseline | None:
+    """The threshold detector the manifest compares against (SPEC §3), if it has one."""
+    b = manifest.get("threshold_baseline")
+    if not b or b.get("channel") not in detector.dataset_channels:
+        return None
+    polarity = 1 if b["direction"] == "above" else -1
+    return ThresholdBaseline(b["channel"], detector.dataset_channels.index(b["channel"]),
+                             polarity, polarity * float(b["threshold"]),
+                             detector.preprocessing.baseline_samples)
+
+
+def _baseline_outcome(detector, manifest, recording, data, label, replay, ours):
+    baseline = baseline_of(detector, manifest)
+    if baseline is None:
+        return None
+    rate = detector.sample_rate_hz
+    horizon = horizon_samples(replay.get("threshold_horizon_s", 1.0), rate)
+    view = Recording(recording.name, data, detector.dataset_channels, rate, recording.group,
+                     recording.events)
+    (theirs,) = threshold_replay(baseline, [view], label, mode=replay.get("mode", "first"),
+                                 tolerance=replay.get("tolerance", 0), horizon=horizon)
+    saved = [(theirs.hits[e] - s) * 1000.0 / rate for e, s in ours.hits.items()
+             if e in theirs.hits]
+    return {**summarise_replay([theirs], rate), "channel": baseline.channel,
+            "saved_ms_median": float(np.median(saved)) if saved else None}
+
+
+def detect_recording(detector: Detector, manifest: Mapping[str, Any],
+                     recording: Recording) -> dict[str, Any]:
+    """``{samples, detections: [{index, t, score}], stream, threshold_baseline}`` of one
+    recording; the last two only when it carries events of the detector's label."""
+    replay = manifest.get("replay", {})
+    mode = replay.get("mode", "first")
+    data = columns_for(detector, recording)
+    scores = detector.scan(data)
+    fired = detections(scores, detector.threshold, mode,
+                       replay.get("refractory") or detector.window_length)
+    found = [{"index": int(s), "t": float(s / detector.sample_rate_hz),
+              "score": float(scores[s])} for s in fired]
+    label = replay.get("label")
+    stream = baseline = None
+    if label is not None and recording.event_indices(label).size:
+        outcome = classify_detections(recording.name, fired, recording.event_indices(label),
+                                      npost=detector.npost,
+                                      tolerance=replay.get("tolerance", 0),
+                                      max_delay=replay.get("max_delay", 0))
+        stream = summarise_replay([outcome], detector.sample_rate_hz)
+        baseline = _baseline_outcome(detector, manifest, recording, data, label, replay,
+                                     outcome)
+    return {"samples": int(data.shape[0]), "detections": found, "stream": stream,
+            "threshold_baseline": baseline}

@@ -1,0 +1,193 @@
+"""The model registry over HTTP on SQLite and PostgreSQL: a succeeded job's version with
+its lineage, aliases, byte-identical bundle downloads with ETag, server-side detection,
+and version numbers that never collide when jobs finish at the same moment."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import threading
+
+import pytest
+from sqlalchemy import select
+
+from api.db import Job, Model, Recording, make_sessionmaker, transaction
+from api.jobs.prepared import PreparedCache
+from api.jobs.service import final_record
+from api.models.registry import register_version
+from core.bundle import read_bundle
+from core.detection import detect_recording
+from core.recordings import load_recording
+from tests.api.helpers import counts
+from tests.api.test_jobs import import_folder, running_service, submit, unit_runner
+
+
+@pytest.fixture(scope="module")
+def registered(migrated_url, tmp_path_factory, tiny_snap):
+    """A service whose workspace A ran one quick job to success (model ``snap``, v1)."""
+    from core.recordings import write_folder
+
+    folder = write_folder(tiny_snap.recordings, tmp_path_factory.mktemp("f") / "tiny_snap")
+    with running_service(migrated_url, tmp_path_factory.mktemp("data")) as (app, client, a, b):
+        job = submit(client, a, import_folder(client, a, folder)).json()
+        with unit_runner(app.state.settings) as runner:
+            while runner.execute():
+                pass
+        assert client.get(f"/v1/jobs/{job['id']}", headers=a).json()["status"] == "succeeded"
+        yield app, client, a, b, job, folder
+
+
+def test_a_succeeded_job_registers_version_1_with_its_lineage(registered):
+    app, client, a, _, job, _ = registered
+    result = client.get(f"/v1/jobs/{job['id']}/results", headers=a).json()
+    assert result["model"] == {"name": "snap", "version": 1}
+    models = client.get("/v1/models", headers=a).json()
+    assert [(m["name"], m["latest_version"]) for m in models] == [("snap", 1)]
+    (version,) = client.get("/v1/models/snap/versions", headers=a).json()
+    assert version == client.get("/v1/models/snap/versions/1", headers=a).json()
+    assert version["job_id"] == job["id"] and version["kind"] == result["selected"]["kind"]
+    assert version["selected"] == result["selected"]
+    lineage = version["lineage"]
+    with app.state.engine.connect() as c:
+        shas = sorted(c.scalars(select(Recording.sha256).where(
+            Recording.dataset_id == job["dataset_id"])))
+    assert lineage["recordings"] == shas and len(shas) == 12
+    assert lineage["dataset_id"] == job["dataset_id"] and lineage["job_id"] == job["id"]
+    assert lineage["config"] == result["spec"] and lineage["package_version"]
+
+
+def test_the_bundle_downloads_byte_identical_with_its_sha256_as_etag(registered):
+    _, client, a, _, _, _ = registered
+    first = client.get("/v1/models/snap/versions/1/bundle", headers=a)
+    assert first.status_code == 200 and first.headers["content-type"] == "application/zip"
+    sha = hashlib.sha256(first.content).hexdigest()
+    assert first.headers["etag"] == f'"{sha}"'
+    assert 'filename="snap-v1.zip"' in first.headers["content-disposition"]
+    again = client.get("/v1/models/snap/versions/1/bundle", headers=a)
+    assert again.content == first.content
+    cached = client.get("/v1/models/snap/versions/1/bundle",
+                        headers={**a, "If-None-Match": f'"{sha}"'})
+    assert cached.status_code == 304 and cached.content == b""
+    assert cached.headers["etag"] == f'"{sha}"'
+    stale = client.get("/v1/models/snap/versions/1/bundle",
+                       headers={**a, "If-None-Match": '"0000"'})
+    assert stale.status_code == 200
+    _, manifest = read_bundle(first.content)
+    assert manifest["model"] == {"name": "snap", "version": 1}
+    assert manifest["latency"]["push_p99_us"] > 0
+    assert manifest["provenance"]["recordings"] == client.get(
+        "/v1/models/snap/versions/1", headers=a).json()["lineage"]["recordings"]
+
+
+def test_another_workspace_sees_no_model(registered):
+    _, client, _, b, _, _ = registered
+    assert client.get("/v1/models", headers=b).json() == []
+    for path in ("/v1/models/snap/versions", "/v1/models/snap/versions/1",
+                 "/v1/models/snap/versions/1/bundle"):
+        answer = client.get(path, headers=b)
+        assert answer.status_code == 404, path
+    assert client.put("/v1/models/snap/aliases/production", headers=b,
+                      json={"version": 1}).status_code == 404
+
+
+def test_an_alias_names_a_version_everywhere_a_number_does(registered):
+    _, client, a, _, _, _ = registered
+    put = client.put("/v1/models/snap/aliases/production", headers=a, json={"version": 1})
+    assert put.status_code == 200 and put.json()["version"] == 1
+    assert client.get("/v1/models/snap/versions/production", headers=a).json()["version"] == 1
+    by_alias = client.get("/v1/models/snap/versions/production/bundle", headers=a)
+    by_number = client.get("/v1/models/snap/versions/1/bundle", headers=a)
+    assert by_alias.headers["etag"] == by_number.headers["etag"]
+    assert client.get("/v1/models", headers=a).json()[0]["aliases"] == {"production": 1}
+    assert client.put("/v1/models/snap/aliases/production", headers=a,
+                      json={"version": 9}).status_code == 404
+    assert client.put("/v1/models/snap/aliases/../x", headers=a,
+                      json={"version": 1}).status_code in (404, 422)
+    assert client.put("/v1/models/snap/aliases/9lives", headers=a,
+                      json={"version": 1}).status_code == 422
+    assert client.get("/v1/models/snap/versions/staging", headers=a).status_code == 404
+
+
+def test_detect_on_the_server_equals_the_bundle_alone(registered):
+    app, client, a, _, _, folder = registered
+    labels = json.loads((folder / "labels.json").read_text())
+    entry = labels[0]
+    path = folder / entry["file"]
+    before = counts(app)
+    answer = client.post("/v1/models/snap/versions/1/detect", headers=a, files={
+        "file": (entry["file"], path.read_bytes(), "text/csv")},
+        data={"events": json.dumps(entry["events"])})
+    assert answer.status_code == 200, answer.text
+    found = answer.json()
+    bundle = client.get("/v1/models/snap/versions/1/bundle", headers=a).content
+    detector, manifest = read_bundle(bundle)
+    recording = load_recording(path, file=entry["file"], group="g", events=entry["events"],
+                               sample_rate_hz=detector.sample_rate_hz)
+    offline = detect_recording(detector, manifest, recording)
+    assert found["detections"] == offline["detections"] and found["detections"]
+    assert found["stream"] == offline["stream"] and found["stream"]["hits"] == 1
+    assert counts(app) == before  # nothing stored
+    bad = client.post("/v1/models/snap/versions/1/detect", headers=a,
+                      files={"file": ("x.csv", b"not,a\nrecording", "text/csv")})
+    assert bad.status_code == 422 and counts(app) == before
+
+
+def test_jobs_finishing_at_the_same_moment_get_distinct_versions(registered):
+    app, _, _, _, job, _ = registered
+    sessions = make_sessionmaker(app.state.engine)
+    store = app.state.store
+    with transaction(sessions) as s:
+        done = s.get(Job, job["id"])
+        final = final_record(s, done)
+        with store.open(done.result_sha256) as handle:
+            result = json.load(handle)
+        twins = []
+        for _ in range(6):
+            twin = Job(**{c.name: getattr(done, c.name) for c in Job.__table__.columns
+                          if c.name != "id"})
+            s.add(twin)
+            s.flush()
+            twins.append(twin.id)
+    data = PreparedCache(store).get(done.prepared_sha256)
+    barrier = threading.Barrier(len(twins))
+    numbers: list[int] = []
+
+    def finish(job_id: str) -> None:
+        barrier.wait()
+        with transaction(sessions) as s:
+            row = register_version(s, store, s.get(Job, job_id), result, final, data, {})
+            numbers.append(row.version)
+
+    threads = [threading.Thread(target=finish, args=(j,)) for j in twins]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert sorted(numbers) == list(range(2, 2 + len(twins)))
+    with transaction(sessions) as s:
+        assert s.scalar(select(Model.latest_version).where(Model.name == "snap")) == 7
+
+
+
+def test_a_fresh_environment_with_numpy_alone_detects_what_the_server_does(registered,
+                                                                            tmp_path):
+    """The bundle in a new venv with only numpy and onnxruntime (examples/fresh_venv_check.py):
+    the same detections as the server's detect route, ONNX scores within 1e-5."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
+    from fresh_venv_check import make_venv, run
+
+    _, client, a, _, _, folder = registered
+    bundle = tmp_path / "snap-v1.zip"
+    bundle.write_bytes(client.get("/v1/models/snap/versions/1/bundle", headers=a).content)
+    entry = json.loads((folder / "labels.json").read_text())[-1]
+    server = client.post("/v1/models/snap/versions/1/detect", headers=a, files={
+        "file": (entry["file"], (folder / entry["file"]).read_bytes(), "text/csv")}).json()
+    fresh = run(bundle, folder / entry["file"], make_venv(tmp_path / "venv"))
+    assert fresh["detections"] == server["detections"] and fresh["detections"]
+    assert fresh["test_vectors"] > 0 and fresh["onnx_max_abs_diff"] <= 1e-5
+    heavy = {"scipy", "sklearn", "torch", "cvxpy", "pyarrow", "matplotlib", "fastapi",
+             "sqlalchemy", "celery", "api", "workers"}
+    assert not heavy & set(fresh["modules"]), fresh["modules"]  # none is even installed
