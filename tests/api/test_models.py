@@ -191,3 +191,28 @@ def test_a_fresh_environment_with_numpy_alone_detects_what_the_server_does(regis
     heavy = {"scipy", "sklearn", "torch", "cvxpy", "pyarrow", "matplotlib", "fastapi",
              "sqlalchemy", "celery", "api", "workers"}
     assert not heavy & set(fresh["modules"]), fresh["modules"]  # none is even installed
+
+
+def test_transient_detect_offline_reports_what_the_server_does(registered, tmp_path):
+    import subprocess
+
+    from tests.api.helpers import TRANSIENT
+
+    _, client, a, _, _, folder = registered
+    bundle = tmp_path / "snap-v1.zip"
+    bundle.write_bytes(client.get("/v1/models/snap/versions/1/bundle", headers=a).content)
+    entry = json.loads((folder / "labels.json").read_text())[1]
+    server = client.post("/v1/models/snap/versions/1/detect", headers=a, files={
+        "file": (entry["file"], (folder / entry["file"]).read_bytes(), "text/csv")},
+        data={"events": json.dumps(entry["events"])}).json()
+    # the events come from the labels.json beside the file
+    done = subprocess.run([TRANSIENT, "detect", str(bundle), str(folder / entry["file"]),
+                           "--json"], capture_output=True, text=True, check=True)
+    offline = json.loads(done.stdout)
+    assert offline == server
+    text = subprocess.run([TRANSIENT, "detect", str(bundle), str(folder / entry["file"])],
+                          capture_output=True, text=True, check=True).stdout
+    assert f"{len(server['detections'])} detection(s)" in text and "1 hit" in text
+    missing = subprocess.run([TRANSIENT, "detect", str(tmp_path / "none.zip"),
+                              str(folder / entry["file"])], capture_output=True, text=True)
+    assert missing.returncode == 2 and "none.zip" in missing.stderr
