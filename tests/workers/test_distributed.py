@@ -123,8 +123,10 @@ def test_a_broker_restart_mid_job_loses_nothing(cluster, tmp_path, snap_zip, tra
         job = c.wait(job_id)
         assert job["status"] == "succeeded", job
         assert without_timings(c.result(job_id)) == without_timings(train_result)
-        assert_one_record_per_unit(c, job_id)
-        assert "lost by the broker" in c.log("serve.log")
+        twice = assert_one_record_per_unit(c, job_id)
+        lost = [line for line in c.log("serve.log").splitlines() if "lost by the broker" in line]
+        assert lost
+        print(f"broker restart: {lost[0].strip()}; {twice} unit(s) ran twice")
     finally:
         broker.stop()
 
@@ -166,7 +168,9 @@ def test_terminated_database_connections_mid_job_lose_nothing(cluster, snap_zip,
     job = c.wait(job_id)
     assert job["status"] == "succeeded", job
     assert without_timings(c.result(job_id)) == without_timings(train_result)
-    assert_one_record_per_unit(c, job_id)
+    twice = assert_one_record_per_unit(c, job_id)
+    print(f"pg_terminate_backend: {terminated} connections terminated in 3 rounds; "
+          f"{twice} unit(s) ran twice")
 
 
 def test_cancel_mid_job_starts_no_unit_after_it(cluster, snap_zip):
@@ -182,7 +186,10 @@ def test_cancel_mid_job_starts_no_unit_after_it(cluster, snap_zip):
     (cancelled_at,) = c.sql("SELECT cancelled_at FROM jobs WHERE id = %s", job_id)[0]
     rows = unit_rows(c, job_id)
     assert all(started is None or started <= cancelled_at for *_, started, _ in rows)
-    assert sum(1 for row in rows if row[2] == "done") <= done_at_cancel + 2  # ≤ 1 per worker
+    done_after = sum(1 for row in rows if row[2] == "done")
+    assert done_after <= done_at_cancel + 2  # the ≤ 1 unit per worker already running
+    print(f"cancel: {done_at_cancel} units done when it answered, {done_after} after 3 s; "
+          f"no unit started after {cancelled_at}")
     job = c.job(job_id)
     assert job["status"] == "cancelled"
     assert c.client.get(f"/v1/jobs/{job_id}/results").status_code == 409
@@ -196,7 +203,8 @@ def test_a_unit_that_always_kills_its_process_fails_the_job_at_the_delivery_cap(
     job_id = c.submit(c.import_dataset(snap_zip, "snap"))
     (unit_id,) = c.sql("SELECT id FROM job_units WHERE job_id = %s AND seq = 5", job_id)[0]
     killed: set[str] = set()
-    deadline = time.monotonic() + 120
+    start = time.monotonic()
+    deadline = start + 120
     while c.job(job_id)["status"] == "running":
         # the unit's process dies whenever it runs that unit (like a segfault in it)
         for status, worker in c.sql("SELECT status, worker FROM job_units WHERE id = %s",
@@ -215,3 +223,4 @@ def test_a_unit_that_always_kills_its_process_fails_the_job_at_the_delivery_cap(
     assert (deliveries, status) == (2, "failed")
     # the worker itself survived its children and takes new work
     assert c.workers[0].poll() is None
+    print(f"crash loop: failed after {time.monotonic() - start:.1f} s: {job['error']}")
