@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 from sqlalchemy import text
 from starlette.exceptions import HTTPException
 
 from api.db import make_engine, make_sessionmaker
 from api.errors import PROBLEM_JSON, Problem
+from api.observability.metrics import Metrics
+from api.observability.middleware import RequestMiddleware
 from api.settings import ServiceSettings
 from api.storage import ArtifactStore
+from api.uploads.body_limit import BodyLimit
 
 
 def problem_response(problem: Problem) -> JSONResponse:
@@ -31,11 +36,14 @@ def _validation_detail(exc: RequestValidationError) -> Problem:
                            for e in errors[:20]])
 
 
-def create_app(settings: ServiceSettings | None = None, job_events=None) -> FastAPI:
+def create_app(settings: ServiceSettings | None = None, job_events=None,
+               queue_length: Callable[[], int | None] | None = None) -> FastAPI:
     """The service for ``settings`` (default: from ``TRANSIENT_*`` variables).
 
     ``job_events`` (an ``api.jobs.service.JobEvents``) hears of submitted and cancelled
-    jobs; ``transient serve`` passes its executor's (``workers.runtime``)."""
+    jobs; ``transient serve`` passes its executor's (``workers.runtime``), and its broker's
+    ``queue_length`` for ``/metrics`` in the distributed mode (the app itself never
+    imports the workers)."""
     from api.datasets.router import router as datasets
     from api.jobs.router import router as jobs
     from api.models.router import router as models
@@ -50,6 +58,9 @@ def create_app(settings: ServiceSettings | None = None, job_events=None) -> Fast
     app.state.sessions = make_sessionmaker(engine)
     app.state.store = ArtifactStore(settings.effective_artifacts_dir)
     app.state.job_events = job_events
+    app.state.metrics = Metrics(app.state.sessions, queue_length)
+    app.add_middleware(BodyLimit, max_bytes=settings.max_json_bytes)
+    app.add_middleware(RequestMiddleware, metrics=app.state.metrics)
 
     @app.exception_handler(Problem)
     async def _problem(request: Request, exc: Problem) -> JSONResponse:
@@ -82,6 +93,14 @@ def create_app(settings: ServiceSettings | None = None, job_events=None) -> Fast
             return problem_response(Problem(f"not ready: {exc}", status=503,
                                             title="Service unavailable"))
         return JSONResponse({"status": "ready"})
+
+    @app.get("/metrics", tags=["health"], response_class=Response,
+             responses={200: {"content": {"text/plain": {}}}})
+    def metrics() -> Response:
+        """Prometheus metrics: HTTP requests and latency; jobs, units and queue depth from
+        the database. Unauthenticated like /healthz: do not expose it publicly."""
+        body, content_type = app.state.metrics.render()
+        return Response(body, media_type=content_type)
 
     app.include_router(datasets)
     app.include_router(jobs)

@@ -12,7 +12,7 @@ Command-line options win over the environment: pass them as keyword arguments, e
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import Field, ValidationError, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -46,6 +46,7 @@ class ServiceSettings(BaseSettings):
     max_upload_bytes: int = Field(GiB, gt=0)
     max_multipart_parts: int = Field(8, gt=0)
     max_field_bytes: int = Field(MiB, gt=0)
+    max_json_bytes: int = Field(MiB, gt=0)
     zip_max_members: int = Field(10_000, gt=0)
     zip_max_ratio: float = Field(200.0, ge=1.0)
     zip_max_bytes: int = Field(4 * GiB, gt=0)
@@ -60,6 +61,10 @@ class ServiceSettings(BaseSettings):
     redispatch_after_s: float = Field(30.0, gt=0)
     relay_interval_s: float = Field(1.0, gt=0)
 
+    # logs (see api/observability/logs.py): one JSON object per line, or text for a terminal
+    log_format: Literal["json", "text"] = "json"
+    log_level: Literal["debug", "info", "warning", "error", "critical"] = "info"
+
     @field_validator("database_url", "broker_url", mode="before")
     @classmethod
     def _blank_is_unset(cls, value: Any) -> Any:
@@ -73,6 +78,11 @@ class ServiceSettings(BaseSettings):
         if isinstance(value, str) and not value.strip():
             return None
         return value
+
+    @field_validator("log_format", "log_level", mode="before")
+    @classmethod
+    def _lower_case(cls, value: Any) -> Any:
+        return value.strip().lower() if isinstance(value, str) else value
 
     @field_validator("data_dir", mode="before")
     @classmethod

@@ -6,12 +6,12 @@ back to the queue), one message prefetched per process, and a hard time limit pe
 that stays below the Redis visibility timeout (checked by the settings, so a worker
 refuses to start otherwise: a message of a still-running unit must not be redelivered).
 Messages are only hints: the unit row in the database is the truth (``api.jobs.lifecycle``).
-No chords, no result backend.
+No chords, no result backend. Logging is ours (:func:`use_transient_logging`), not Celery's.
 """
 
 from __future__ import annotations
 
-from celery import Celery
+from celery import Celery, signals
 
 from api.settings import ServiceSettings
 
@@ -42,3 +42,27 @@ def make_celery(settings: ServiceSettings) -> Celery:
     )
     app.transient_settings = settings
     return app
+
+
+def use_transient_logging(log_format: str, level: str) -> None:
+    """Let Celery log through ``api.observability.logs`` instead of its own handlers: with
+    a receiver on its ``setup_logging`` signal, Celery configures no logging at all, in the
+    worker and in its pool children, so its lines ("ready.", task received/succeeded, lost
+    workers) come out in the same format as ours, with the job and unit ids of a unit.
+    (One line escapes: "worker: Warm shutdown (MainProcess)", which Celery's signal
+    handler prints to stdout itself.)"""
+    import logging
+
+    from billiard.util import LOGGER_NAME
+
+    from api.observability.logs import setup_logging
+
+    def configure(**_: object) -> None:
+        handler = setup_logging(log_format, level)
+        # billiard's own logger ("Process … exited with …") does not propagate: give it
+        # the same handler, at Celery's usual level for it
+        pool_logger = logging.getLogger(LOGGER_NAME)
+        pool_logger.handlers = [handler]
+        pool_logger.setLevel(logging.WARNING)
+
+    signals.setup_logging.connect(configure, weak=False)

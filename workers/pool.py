@@ -4,6 +4,13 @@ Each process runs :class:`workers.runner.UnitRunner` in a loop, polling for the 
 claimable unit when idle; there is no broker, the database is the queue. Processes are
 started with ``spawn`` (the service's threads and connections are not inherited), a dead
 one is replaced, and a process whose parent died exits instead of running on.
+
+Stopping: :meth:`LocalPool.stop` sets the shared stop event, and each process finishes
+the unit it is running, then exits (terminated after a timeout). A process that gets
+SIGTERM itself — ``systemd`` and ``kill -TERM -<pgid>`` signal the whole process group,
+and so does :meth:`LocalPool.stop` after its timeout — hands its unit back at once
+(pending, its delivery refunded) and exits. SIGINT is ignored: Ctrl+C reaches the whole
+group, and the service then stops the pool the first way.
 """
 
 from __future__ import annotations
@@ -11,6 +18,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import signal
 import threading
 import time
 from typing import Any
@@ -24,11 +32,17 @@ IDLE_POLL_S = 0.2
 
 
 def _serve(settings: dict[str, Any], stop, parent: int) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    from api.observability.logs import setup_logging
+
     from .runner import UnitRunner
 
-    runner = UnitRunner(ServiceSettings(**settings))
+    config = ServiceSettings(**settings)
+    setup_logging(config.log_format, config.log_level)
+    runner = UnitRunner(config)
+    signal.signal(signal.SIGTERM, lambda signum, _frame: runner.request_stop(signum))
     try:
-        while not stop.is_set() and os.getppid() == parent:
+        while not stop.is_set() and not runner.stopping and os.getppid() == parent:
             try:
                 ran = runner.execute()
             except Exception:
@@ -77,10 +91,16 @@ class LocalPool:
     def pids(self) -> list[int]:
         return [p.pid for p in self._processes]
 
-    def stop(self, timeout_s: float = 30.0) -> None:
-        """Let each process finish its unit, then stop it (terminate after ``timeout_s``)."""
+    def request_stop(self) -> None:
+        """Tell every process to exit after its current unit, and replace none of them;
+        returns at once (safe in a signal handler: it only sets two events)."""
         self._stopping.set()
         self._stop.set()
+
+    def stop(self, timeout_s: float = 30.0) -> None:
+        """Let each process finish its unit, then stop it (terminate after ``timeout_s``:
+        a terminated process hands its unit back)."""
+        self.request_stop()
         deadline = time.monotonic() + timeout_s
         for process in self._processes:
             process.join(max(0.0, deadline - time.monotonic()))

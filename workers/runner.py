@@ -7,12 +7,22 @@ transaction, retried with backoff on transient errors (a terminated connection, 
 restarting server, a locked SQLite file); the unit itself never runs twice in one process
 because of a DB error. An exception from the unit's own code fails the unit and its job
 at once: the code is deterministic, so a redelivery would fail the same way.
+
+Shutdown: a unit stopped by a ``BaseException`` — :class:`Interrupted` from
+:meth:`UnitRunner.request_stop` (the local pool's SIGTERM handler), billiard's
+``SystemExit`` in a Celery pool child that got SIGTERM, a ``KeyboardInterrupt`` — is
+handed back (``lifecycle.release``): pending at once, its delivery refunded, instead of
+``running`` until its lease expires. Except near the hard time limit: billiard stops a
+unit that hit ``TRANSIENT_UNIT_TIME_LIMIT_S`` with SIGTERM too, and that delivery counts.
+Log lines written while a unit runs carry its ``job_id`` and ``unit_id``.
 """
 
 from __future__ import annotations
 
+import contextvars
 import logging
 import os
+import signal
 import socket
 import threading
 import time
@@ -23,6 +33,7 @@ from api.db import in_transaction, make_engine, make_sessionmaker, retrying
 from api.jobs import lifecycle
 from api.jobs.prepared import PreparedCache
 from api.jobs.reducer import advance
+from api.observability.logs import bound
 from api.settings import ServiceSettings
 from api.storage import ArtifactStore
 from core.search import JobSpec, Unit, run_unit
@@ -31,6 +42,13 @@ log = logging.getLogger("transient.worker")
 
 #: called with (job id, what ``advance`` applied) after a reducer commits
 AfterAdvance = Callable[[str, str], None]
+#: a unit interrupted after this share of the hard time limit was stopped by the limit
+TIME_LIMIT_SHARE = 0.9
+
+
+class Interrupted(SystemExit):
+    """Raised into a running unit by :meth:`UnitRunner.request_stop`: the process is
+    shutting down; the unit is handed back, and the process exits (code 128 + signal)."""
 
 
 def worker_name() -> str:
@@ -68,7 +86,9 @@ class Heartbeat:
     def __init__(self, runner: UnitRunner, claim: lifecycle.Claim) -> None:
         self.runner, self.claim = runner, claim
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._beat, daemon=True, name="heartbeat")
+        # in the unit's context, so that its log lines carry the job and unit ids
+        self._thread = threading.Thread(target=contextvars.copy_context().run,
+                                        args=(self._beat,), daemon=True, name="heartbeat")
 
     def _beat(self) -> None:
         lease_s = self.runner.settings.lease_s
@@ -106,6 +126,10 @@ class UnitRunner:
         self.store = ArtifactStore(settings.effective_artifacts_dir)
         self.cache = PreparedCache(self.store)
         self.units_run = 0
+        #: set by :meth:`request_stop`: claim nothing more
+        self.stopping = False
+        self._running: lifecycle.Claim | None = None  # a unit that an interrupt may stop
+        self._interrupted = False
 
     def close(self) -> None:
         self.engine.dispose()
@@ -117,34 +141,85 @@ class UnitRunner:
             unit_id=unit_id))
 
     def execute(self, unit_id: str | None = None) -> bool:
-        """Claim ``unit_id`` (or the next claimable unit) and run it; False if none."""
+        """Claim ``unit_id`` (or the next claimable unit) and run it; False if none (or
+        this runner is stopping)."""
+        if self.stopping:
+            return False
         claim = self.claim(unit_id)
         if claim is None:
             return False
+        with bound(job_id=claim.job_id, unit_id=claim.unit_id):
+            self._run(claim)
+        return True
+
+    def _run(self, claim: lifecycle.Claim) -> None:
         start = time.perf_counter()
         try:
+            self._running = claim
+            if self.stopping:  # the stop request came while the claim was committing
+                raise Interrupted(0)
             data = self.cache.get(claim.prepared_sha256)
             with Heartbeat(self, claim):
                 record = run_unit(JobSpec.from_dict(claim.spec), data,
                                   Unit.from_dict(claim.unit))
+            self._running = None
         except Exception as exc:
+            self._running = None
             reason = (f"unit {claim.stage}:{claim.key} raised {type(exc).__name__}: {exc}\n"
                       + "".join(traceback.format_exception(exc)[-3:]))
             log.error("%s", reason)
             in_transaction(self.sessions, lambda s: lifecycle.fail_claim(s, claim, reason))
-            return True
+            return
+        except BaseException as exc:  # a shutdown: hand the unit back, then go on exiting
+            self._running = None
+            self.hand_back(claim, time.perf_counter() - start, exc)
+            raise
         seconds = time.perf_counter() - start
-        unfinished = in_transaction(self.sessions,
-                                    lambda s: lifecycle.record(s, claim, record, seconds))
+        try:
+            unfinished = in_transaction(self.sessions,
+                                        lambda s: lifecycle.record(s, claim, record, seconds))
+        except Exception:
+            raise
+        except BaseException as exc:  # stopped while recording: the transaction rolled back
+            self.hand_back(claim, seconds, exc)  # (or committed: then this changes nothing)
+            raise
         self.units_run += 1
+        log.debug("unit %s:%s done in %.3f s", claim.stage, claim.key, seconds)
         if unfinished == 0:  # the stage's last record: reduce it (the supervisor would too)
             self.reduce(claim.job_id)
-        return True
+
+    def hand_back(self, claim: lifecycle.Claim, ran_s: float, why: BaseException) -> None:
+        """Release ``claim`` after ``why`` stopped its unit (see the module's docstring).
+        A failure here only leaves the unit to its lease, as before."""
+        refund = ran_s < TIME_LIMIT_SHARE * self.settings.unit_time_limit_s
+        try:
+            released = in_transaction(
+                self.sessions, lambda s: lifecycle.release(s, claim, refund=refund),
+                attempts=2, first_delay_s=0.05)
+        except Exception as exc:
+            log.warning("unit %s:%s not handed back (its lease will expire): %s",
+                        claim.stage, claim.key, exc)
+            return
+        if released:
+            log.warning("unit %s:%s handed back after %.2f s (%s)%s", claim.stage, claim.key,
+                        ran_s, type(why).__name__,
+                        "" if refund else "; at the time limit, its delivery counts")
+
+    def request_stop(self, signum: int = signal.SIGTERM) -> None:
+        """Stop this runner, from a signal handler in the thread that runs its units:
+        a unit in progress is interrupted (:class:`Interrupted` is raised into it, once)
+        and handed back; otherwise nothing more is claimed."""
+        self.stopping = True
+        if self._running is not None and not self._interrupted:
+            self._interrupted = True
+            raise Interrupted(128 + signum)
 
     def reduce(self, job_id: str) -> str | None:
         """Move the job on if its stage is complete (``advance`` runs its own
         transactions; it is retried as a whole)."""
-        applied = retrying(lambda: advance(self.sessions, self.store, self.cache.get, job_id))
+        with bound(job_id=job_id):
+            applied = retrying(lambda: advance(self.sessions, self.store, self.cache.get,
+                                               job_id))
         if applied is not None:
             log.info("job %s: %s", job_id, applied)
             if self.after_advance is not None:

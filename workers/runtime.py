@@ -35,12 +35,23 @@ class ServiceRuntime(JobEvents):
         self._thread.start()
         return self
 
+    def request_stop(self) -> None:
+        """Begin stopping without waiting (from a signal handler): the local pool takes no
+        new unit and replaces no process from now on."""
+        if self.pool is not None:
+            self.pool.request_stop()
+
     def stop(self) -> None:
+        """Stop the supervisor, then the local pool (each process finishes its unit)."""
         self._stop.set()
         self.supervisor.wake.set()
         self._thread.join(30)
         if self.pool is not None:
             self.pool.stop()
+
+    def queue_length(self) -> int | None:
+        """Messages waiting in the broker's queue (distributed mode), for ``/metrics``."""
+        return self.publisher.queue_length() if self.publisher is not None else None
 
     # -- JobEvents --------------------------------------------------------------------
     def submitted(self) -> None:

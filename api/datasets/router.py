@@ -16,7 +16,8 @@ from .schemas import DatasetCreate, DatasetOut, ImportOut, RecordingOut, Recordi
 
 router = APIRouter(prefix="/v1", tags=["datasets"])
 PROBLEM = {"content": {"application/problem+json": {}}}
-ERRORS = {401: PROBLEM, 404: PROBLEM, 413: PROBLEM, 415: PROBLEM, 422: PROBLEM}
+ERRORS = {400: PROBLEM, 401: PROBLEM, 404: PROBLEM, 409: PROBLEM, 413: PROBLEM, 415: PROBLEM,
+          422: PROBLEM}
 
 
 def limits(request: Request) -> FormLimits:

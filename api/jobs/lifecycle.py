@@ -116,6 +116,23 @@ def record(session: Session, claim: Claim, result: dict[str, Any], seconds: floa
         JobUnit.status != "done"))
 
 
+def release(session: Session, claim: Claim, *, refund: bool = True) -> bool:
+    """Hand a claimed unit back because its worker is shutting down: pending again at once
+    (not ``running`` until its lease expires), its outbox entry reset so the relay
+    publishes it again, and — with ``refund`` — its delivery not counted, since a shutdown
+    is not a crash and must not bring the unit closer to the delivery cap. Only if the
+    unit is still running under this claim's token (a record, or another delivery after a
+    lapsed lease, stands). Returns whether it was handed back."""
+    values: dict[str, Any] = {"status": "pending", "token": None, "lease_until": None,
+                              "dispatched_at": None}
+    if refund:
+        values["deliveries"] = JobUnit.deliveries - 1
+    return bool(session.execute(
+        update(JobUnit).where(JobUnit.id == claim.unit_id, JobUnit.token == claim.token,
+                              JobUnit.status == "running")
+        .values(**values)).rowcount)
+
+
 def _over_cap(unit: JobUnit, max_deliveries: int) -> None:
     unit.status, unit.finished_at, unit.lease_until = "failed", utcnow(), None
     unit.error = (f"unit {unit.stage}:{unit.key} was delivered {unit.deliveries} times "

@@ -15,7 +15,7 @@ from . import repository, service
 from .schemas import JobCreate, JobOut
 
 router = APIRouter(prefix="/v1", tags=["jobs"])
-ERRORS = {401: PROBLEM, 404: PROBLEM, 409: PROBLEM, 422: PROBLEM}
+ERRORS = {400: PROBLEM, 401: PROBLEM, 404: PROBLEM, 409: PROBLEM, 413: PROBLEM, 422: PROBLEM}
 
 
 def _events(request: Request) -> service.JobEvents:

@@ -16,7 +16,7 @@ from . import repository, service
 from .schemas import ALIAS, AliasOut, AliasSet, DetectOut, ModelOut, VersionOut
 
 router = APIRouter(prefix="/v1", tags=["models"])
-ERRORS = {401: PROBLEM, 404: PROBLEM, 422: PROBLEM}
+ERRORS = {400: PROBLEM, 401: PROBLEM, 404: PROBLEM, 413: PROBLEM, 422: PROBLEM}
 ModelName = Annotated[str, Path(pattern=MODEL_NAME)]
 
 

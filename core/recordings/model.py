@@ -7,6 +7,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+#: How far a compressed recording may expand: beyond ``MAX_EXPANSION`` × its stored size
+#: (and beyond ``EXPANSION_FLOOR_BYTES``, below which any ratio is fine), it is refused
+#: before it is decoded. Sensor data compresses by a few times; bombs by thousands.
+MAX_EXPANSION = 200
+EXPANSION_FLOOR_BYTES = 64 << 20
+
+
+def check_expansion(decoded: int, stored: int, what: str, file: str) -> None:
+    """RecordingError if ``decoded`` bytes from ``stored`` ones look like a decompression bomb."""
+    if decoded > EXPANSION_FLOOR_BYTES and decoded > MAX_EXPANSION * max(stored, 1):
+        raise RecordingError(
+            f"{what} expands from {stored} to {decoded} bytes (over {MAX_EXPANSION}×); "
+            "refused as a decompression bomb", file=file)
+
 
 class RecordingError(ValueError):
     """Malformed recording input. The message names the file and the row, column or field.

@@ -16,7 +16,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from .model import RecordingError, _check_unique_channels
+from .model import RecordingError, _check_unique_channels, check_expansion
 from .readers import (
     Source,
     Table,
@@ -71,6 +71,7 @@ def read_parquet(source: Source, *, file: str, sample_rate_hz: float | None = No
             f"{n_rows} rows × {len(names)} columns exceed the limit of "
             f"{MAX_PARQUET_BYTES} bytes of samples", file=file,
         )
+    check_expansion(n_rows * len(names) * 8, buf.size, "the table", file)
 
     try:
         table = parquet.read(use_threads=True)

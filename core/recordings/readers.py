@@ -38,7 +38,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
-from .model import RecordingError, _check_unique_channels
+from .model import RecordingError, _check_unique_channels, check_expansion
 
 #: Time columns of the CSV format and the factor from their unit to seconds.
 TIME_COLUMNS: dict[str, float] = {"t": 1.0, "timestamp": 1e-3}
@@ -537,6 +537,7 @@ def _npz_member(archive: Any, key: str, file: str) -> np.ndarray:
                 f"{member} is {info.file_size} bytes uncompressed, above the limit of "
                 f"{MAX_NPZ_MEMBER_BYTES}", file=file, field=key,
             )
+        check_expansion(info.file_size, info.compress_size, member, file)
         value = archive[key]
     except RecordingError:
         raise

@@ -55,7 +55,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from .model import RecordingError, _check_unique_channels
+from .model import RecordingError, _check_unique_channels, check_expansion
 from .readers import (
     RATE_TOLERANCE,
     Source,
@@ -247,6 +247,8 @@ def _extract_member(
             f"zip member {member.filename!r} is {member.file_size} bytes uncompressed, "
             f"above the limit of {limit}", file=file,
         )
+    check_expansion(member.file_size, member.compress_size, f"zip member {member.filename!r}",
+                    file)
     written = 0
     try:
         with archive.open(member) as src, open(target, "xb") as dst:

@@ -170,6 +170,31 @@ def test_an_expired_lease_makes_the_unit_claimable_again_as_a_new_delivery(env):
     assert view["units"]["redelivered"] == 1 and view["status"] == "running"
 
 
+def test_a_unit_handed_back_on_shutdown_is_pending_at_once_with_its_delivery_refunded(env):
+    env.job()
+    first = env.claim()
+    env.tx(lambda s: s.execute(update(JobUnit).where(JobUnit.id == first.unit_id)
+                               .values(dispatched_at=utcnow())))
+    assert env.tx(lambda s: lifecycle.release(s, first)) is True
+    unit = env.unit(first.unit_id)
+    assert (unit.status, unit.token, unit.lease_until, unit.dispatched_at, unit.deliveries) \
+        == ("pending", None, None, None, 0)  # claimable now, back in the outbox
+    assert env.tx(lambda s: lifecycle.release(s, first)) is False  # only once
+
+    second = env.claim(unit_id=first.unit_id, worker="w2")
+    assert second.deliveries == 1  # the shutdown did not count
+    assert env.tx(lambda s: lifecycle.release(s, first)) is False  # a stale token: no
+    assert env.unit(first.unit_id).token == second.token
+    # at the time limit the delivery counts (refund=False)
+    assert env.tx(lambda s: lifecycle.release(s, second, refund=False)) is True
+    assert env.unit(first.unit_id).deliveries == 1
+    # a recorded unit stays recorded
+    third = env.claim(unit_id=first.unit_id)
+    env.tx(lambda s: lifecycle.record(s, third, {"cost": 1.0}, 0.1))
+    assert env.tx(lambda s: lifecycle.release(s, third)) is False
+    assert env.unit(first.unit_id).status == "done"
+
+
 @pytest.mark.parametrize("found_by", ["sweep", "claim"])
 def test_a_unit_at_the_delivery_cap_fails_and_its_job_with_it(env, found_by):
     job_id = env.job()

@@ -6,14 +6,16 @@ from __future__ import annotations
 
 import json
 import subprocess
+import uuid
 from pathlib import Path
 
 import pytest
+import redis
 
 from tests.api.conftest import postgres_admin_url, postgres_databases  # noqa: F401
 from tests.api.helpers import TRANSIENT
 
-from .cluster import zip_folder
+from .cluster import Cluster, zip_folder
 
 
 @pytest.fixture(scope="session")
@@ -37,3 +39,39 @@ def train_result(snap_folder, tmp_path_factory) -> dict:
                     "quick", "--workers", "2", "--json", str(out)], check=True,
                    capture_output=True)
     return json.loads(out.read_text())
+
+
+SHARED_REDIS = "redis://127.0.0.1:6379"
+
+
+def _shared_broker() -> str:
+    """A fresh database number on the shared Redis (127.0.0.1:6379), flushed."""
+    db = 1 + uuid.uuid4().int % 15
+    client = redis.Redis.from_url(f"{SHARED_REDIS}/{db}")
+    client.ping()  # fails (never skips) when Redis is down
+    client.flushdb()
+    return f"{SHARED_REDIS}/{db}"
+
+
+@pytest.fixture
+def database(postgres_databases):  # noqa: F811 (the fixture imported above)
+    url = postgres_databases.create()
+    yield url
+    postgres_databases.drop(url)
+
+
+@pytest.fixture
+def cluster(tmp_path, database):
+    """``make(broker_url=None, **env)``: a served Cluster on this test's PostgreSQL database
+    and the shared Redis (or ``broker_url``); every one is closed at the end."""
+    made: list[Cluster] = []
+
+    def make(broker_url: str | None = None, **env: str) -> Cluster:
+        c = Cluster(tmp_path / f"c{len(made)}", database, broker_url or _shared_broker(),
+                    **env)
+        made.append(c)
+        return c.serve()
+
+    yield make
+    for c in made:
+        c.close()

@@ -12,44 +12,8 @@ from __future__ import annotations
 import os
 import signal
 import time
-import uuid
-
-import pytest
-import redis
 
 from .cluster import Cluster, RedisServer, without_timings
-
-SHARED_REDIS = "redis://127.0.0.1:6379"
-
-
-def _shared_broker() -> str:
-    db = 1 + uuid.uuid4().int % 15
-    client = redis.Redis.from_url(f"{SHARED_REDIS}/{db}")
-    client.ping()  # fails (never skips) when Redis is down
-    client.flushdb()
-    return f"{SHARED_REDIS}/{db}"
-
-
-@pytest.fixture
-def database(postgres_databases):
-    url = postgres_databases.create()
-    yield url
-    postgres_databases.drop(url)
-
-
-@pytest.fixture
-def cluster(tmp_path, database):
-    made: list[Cluster] = []
-
-    def make(broker_url: str | None = None, **env: str) -> Cluster:
-        c = Cluster(tmp_path / f"c{len(made)}", database, broker_url or _shared_broker(),
-                    **env)
-        made.append(c)
-        return c.serve()
-
-    yield make
-    for c in made:
-        c.close()
 
 
 def unit_rows(c: Cluster, job_id: str) -> list[tuple]:
@@ -224,3 +188,52 @@ def test_a_unit_that_always_kills_its_process_fails_the_job_at_the_delivery_cap(
     # the worker itself survived its children and takes new work
     assert c.workers[0].poll() is None
     print(f"crash loop: failed after {time.monotonic() - start:.1f} s: {job['error']}")
+
+
+def test_both_workers_killed_and_restarted_later_resume_the_job(cluster, snap_zip,
+                                                                 train_result):
+    c = cluster()
+    first = [c.worker(), c.worker()]
+    job_id = c.submit(c.import_dataset(snap_zip, "snap"))
+    c.wait(job_id, until=lambda job: job["units"]["done"] >= 120)
+    for worker in first:
+        c.kill(worker)
+    stalled = c.job(job_id)["units"]["done"]
+    time.sleep(5)  # nobody works: the job waits, its units' leases expire
+    assert c.job(job_id)["units"]["done"] == stalled
+    c.worker()
+    c.worker()
+    job = c.wait(job_id)
+    assert job["status"] == "succeeded", job
+    assert without_timings(c.result(job_id)) == without_timings(train_result)
+    twice = assert_one_record_per_unit(c, job_id)
+    assert twice <= 2  # at most the unit each killed worker was running
+    print(f"both workers killed at {stalled} units done, restarted 5 s later: "
+          f"{twice} unit(s) ran twice")
+
+
+def _postgres(action: str) -> None:
+    import subprocess
+    from pathlib import Path
+
+    (version,) = [p.name for p in Path("/etc/postgresql").iterdir()]
+    subprocess.run(["pg_ctlcluster", "--skip-systemctl-redirect", version, "main", action],
+                   check=True, capture_output=True, timeout=120)
+
+
+def test_a_database_restart_mid_job_loses_nothing(cluster, snap_zip, train_result):
+    c = cluster()
+    c.worker()
+    c.worker()
+    job_id = c.submit(c.import_dataset(snap_zip, "snap"))
+    c.wait(job_id, until=lambda job: job["units"]["done"] >= 80)
+    try:
+        _postgres("stop")
+        time.sleep(3)  # workers and the supervisor retry with backoff meanwhile
+    finally:
+        _postgres("start")
+    job = c.wait(job_id)
+    assert job["status"] == "succeeded", job
+    assert without_timings(c.result(job_id)) == without_timings(train_result)
+    twice = assert_one_record_per_unit(c, job_id)
+    print(f"PostgreSQL stopped 3 s mid-job and started again: {twice} unit(s) ran twice")
