@@ -29,7 +29,12 @@ def store(request: Request) -> ArtifactStore:
     return request.app.state.store
 
 
-def workspace(request: Request, db: Annotated[Session, Depends(session)]) -> Workspace:
+# scope "function": the commit runs when the handler returns, *before* the response is
+# sent — a client told 201 must find its object even if the process dies right after
+DbSession = Annotated[Session, Depends(session, scope="function")]
+
+
+def workspace(request: Request, db: DbSession) -> Workspace:
     """The caller's workspace; a missing, malformed, unknown or revoked key is one 401."""
     from api.keys import verify
 
@@ -41,6 +46,5 @@ def workspace(request: Request, db: Annotated[Session, Depends(session)]) -> Wor
     return found
 
 
-DbSession = Annotated[Session, Depends(session)]
 CurrentWorkspace = Annotated[Workspace, Depends(workspace)]
 Store = Annotated[ArtifactStore, Depends(store)]

@@ -69,7 +69,7 @@ def test_sigkill_of_one_of_two_workers_half_way_loses_nothing(cluster, snap_zip,
     assert job["status"] == "succeeded", job
     assert without_timings(c.result(job_id)) == without_timings(train_result)
     twice = assert_one_record_per_unit(c, job_id)
-    assert 1 <= twice <= 2  # the killed worker's unit (and at most one in its prefetch)
+    assert twice <= 2  # the unit it was running, if the kill caught one mid-run
     print(f"SIGKILL: {twice} unit(s) ran twice of {job['units']['total']}")
 
 
