@@ -33,3 +33,27 @@ def machine() -> str:
     except (OSError, subprocess.CalledProcessError, StopIteration):
         pass
     return f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+#: the admin database of the local PostgreSQL server (trust auth), for scratch databases
+PG_ADMIN = "postgresql://postgres@127.0.0.1:5432/test"
+
+
+def scratch_database(prefix: str = "transient_bench") -> str:
+    """A new, empty PostgreSQL database; its SQLAlchemy URL."""
+    import uuid
+
+    import psycopg
+
+    name = f"{prefix}_{uuid.uuid4().hex[:12]}"
+    with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
+        conn.execute(f'CREATE DATABASE "{name}"')
+    return f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
+
+
+def drop_database(url: str) -> None:
+    import psycopg
+
+    name = url.rsplit("/", 1)[1]
+    with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
+        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')

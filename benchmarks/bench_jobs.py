@@ -23,12 +23,10 @@ import subprocess
 import sys
 import tempfile
 import time
-import uuid
 from pathlib import Path
 
-import psycopg
 import redis
-from _common import machine
+from _common import drop_database, machine, scratch_database
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -38,21 +36,6 @@ from core.search import JobSpec
 from tests.api.helpers import TRANSIENT
 from tests.workers.cluster import Cluster, zip_folder
 from workers.local import LocalExecutor
-
-ADMIN = "postgresql://postgres@127.0.0.1:5432/test"
-
-
-def scratch_database() -> str:
-    name = f"transient_bench_{uuid.uuid4().hex[:12]}"
-    with psycopg.connect(ADMIN, autocommit=True) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-    return f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
-
-
-def drop_database(url: str) -> None:
-    name = url.rsplit("/", 1)[1]
-    with psycopg.connect(ADMIN, autocommit=True) as conn:
-        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
 def unit_seconds(c: Cluster, job_id: str) -> tuple[int, float]:

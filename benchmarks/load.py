@@ -26,38 +26,23 @@ import sys
 import tempfile
 import threading
 import time
-import uuid
 from dataclasses import dataclass
 from pathlib import Path
 
 import httpx
 import numpy as np
-import psycopg
 import redis
+from _common import drop_database, scratch_database
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tests.api.helpers import TRANSIENT
 from tests.workers.cluster import FINAL, Cluster, zip_folder
 
-ADMIN = "postgresql://postgres@127.0.0.1:5432/test"
 REDIS_DB = 11
 HEADER = "t,Fx,Fy,Fz,Tx,Ty,Tz\n"
 #: the statuses each route is expected to answer; anything else < 500 is an unexpected 4xx
 EXPECTED = {"POST /v1/datasets/{id}/recordings": (200, 201), "POST /v1/jobs": (202,)}
-
-
-def scratch_database() -> str:
-    name = f"transient_load_{uuid.uuid4().hex[:12]}"
-    with psycopg.connect(ADMIN, autocommit=True) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-    return f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
-
-
-def drop_database(url: str) -> None:
-    name = url.rsplit("/", 1)[1]
-    with psycopg.connect(ADMIN, autocommit=True) as conn:
-        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
 def csv_body(seed: int, rows: int = 2000) -> bytes:
@@ -226,7 +211,7 @@ def main() -> int:
                 cluster = Cluster(root / mode, None, None)
             else:
                 redis.Redis(db=REDIS_DB).flushdb()
-                database = scratch_database()
+                database = scratch_database("transient_load")
                 cluster = Cluster(root / mode, database,
                                   f"redis://127.0.0.1:6379/{REDIS_DB}")
             try:
