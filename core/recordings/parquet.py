@@ -20,10 +20,9 @@ from .model import RecordingError, _check_unique_channels, check_expansion
 from .readers import (
     Source,
     Table,
-    _check_finite,
-    _columns_table,
+    _arrow_arrays,
     _describe,
-    _fill,
+    _finish_columns,
     _read_source,
     _split_columns,
     check_sample_rate,
@@ -82,19 +81,9 @@ def read_parquet(source: Source, *, file: str, sample_rate_hz: float | None = No
         raise RecordingError("no data rows: the table is empty", file=file)
     _check_nulls(table, names, file)
 
-    n = table.num_rows
-    data = np.empty((n, len(channel_cols)), dtype=np.float64)
-    for j, col in enumerate(channel_cols):
-        _fill(data[:, j], table.column(col))
-    t = None
-    if time_col is not None:
-        t = np.empty(n, dtype=np.float64)
-        _fill(t, table.column(time_col))
+    data, t = _arrow_arrays(table, channel_cols, time_col)
     del table
-
-    _check_finite(data, [names[c] for c in channel_cols], t, time_col, names, file)
-    channels = tuple(names[c] for c in channel_cols)
-    return _columns_table(data, channels, t, None if t is None else names[time_col], rate, file)
+    return _finish_columns(data, t, names, channel_cols, time_col, rate, file)
 
 
 def _type_problem(column_type: pa.DataType) -> str | None:

@@ -187,6 +187,14 @@ def _read_csv(view: memoryview | _FileView, rate: float | None, file: str) -> Ta
     except Exception as exc:  # any pyarrow failure: locate it precisely
         raise _locate_csv_problem(view, body_start, end, names, file, exc) from None
 
+    data, t = _arrow_arrays(table, channel_cols, time_col)
+    del table
+    return _finish_columns(data, t, names, channel_cols, time_col, rate, file)
+
+
+def _arrow_arrays(table: Any, channel_cols: list[int],
+                  time_col: int | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """The channel columns of a pyarrow table as one float64 T×C array, and its time column."""
     n = table.num_rows
     data = np.empty((n, len(channel_cols)), dtype=np.float64)
     for j, col in enumerate(channel_cols):
@@ -195,8 +203,13 @@ def _read_csv(view: memoryview | _FileView, rate: float | None, file: str) -> Ta
     if time_col is not None:
         t = np.empty(n, dtype=np.float64)
         _fill(t, table.column(time_col))
-    del table
+    return data, t
 
+
+def _finish_columns(data: np.ndarray, t: np.ndarray | None, names: list[str],
+                    channel_cols: list[int], time_col: int | None, rate: float | None,
+                    file: str) -> Table:
+    """Check the samples are finite and build the table (CSV and Parquet alike)."""
     _check_finite(data, [names[c] for c in channel_cols], t, time_col, names, file)
     channels = tuple(names[c] for c in channel_cols)
     return _columns_table(data, channels, t, None if t is None else names[time_col], rate, file)
