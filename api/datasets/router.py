@@ -4,17 +4,29 @@ from __future__ import annotations
 
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from typing import Annotated
 
-from fastapi import APIRouter, Request, Response
+from fastapi import APIRouter, Query, Request, Response
 from starlette.concurrency import run_in_threadpool
 
 from api import deps
 from api.uploads.multipart import FormLimits, parse_form
+from core.suggestions import MAX_SUGGESTIONS
 
-from . import repository, service
-from .schemas import DatasetCreate, DatasetOut, ImportOut, RecordingOut, RecordingPatch
+from . import repository, service, viewer
+from .schemas import (
+    DatasetCreate,
+    DatasetOut,
+    ImportOut,
+    RecordingOut,
+    RecordingPatch,
+    SamplesOut,
+    SuggestionsOut,
+)
 
 router = APIRouter(prefix="/v1", tags=["datasets"])
+#: points one ``/data`` answer may hold per channel (a screen is a few thousand pixels)
+MAX_VIEW_POINTS = 20_000
 PROBLEM = {"content": {"application/problem+json": {}}}
 ERRORS = {400: PROBLEM, 401: PROBLEM, 404: PROBLEM, 409: PROBLEM, 413: PROBLEM, 415: PROBLEM,
           422: PROBLEM}
@@ -128,3 +140,37 @@ def plot_recording(recording_id: str, ws: deps.CurrentWorkspace, db: deps.DbSess
     """A PNG of the recording's channels over time with its events marked."""
     row = repository.recording(db, ws.id, recording_id)
     return Response(service.plot_png(store, row), media_type="image/png")
+
+
+def released(db, row):
+    """The row, with the request's transaction ended: SQLite holds no write lock while the
+    array is read (rows stay readable after commit)."""
+    db.commit()
+    return row
+
+
+@router.get("/recordings/{recording_id}/data", response_model=SamplesOut, responses=ERRORS)
+def recording_data(recording_id: str, ws: deps.CurrentWorkspace, db: deps.DbSession,
+                   store: deps.Store,
+                   start: Annotated[int, Query(ge=0)] = 0,
+                   stop: Annotated[int | None, Query(ge=1)] = None,
+                   max_points: Annotated[int, Query(ge=2, le=MAX_VIEW_POINTS)] = 4000,
+                   channels: Annotated[str | None, Query(max_length=10_000)] = None):
+    """Samples for a viewer: every sample of ``[start, stop)`` when it holds at most
+    ``max_points``, else the minimum and maximum of each of ``max_points / 2`` buckets.
+    ``channels``: a comma-separated subset (default: all)."""
+    row = released(db, repository.recording(db, ws.id, recording_id))
+    return viewer.samples(store, row, start=start, stop=stop, max_points=max_points,
+                          channels=channels)
+
+
+@router.get("/recordings/{recording_id}/suggestions", response_model=SuggestionsOut,
+            responses=ERRORS)
+def recording_suggestions(recording_id: str, ws: deps.CurrentWorkspace, db: deps.DbSession,
+                          store: deps.Store,
+                          label: Annotated[str, Query(min_length=1, max_length=100)],
+                          limit: Annotated[int, Query(ge=1, le=MAX_SUGGESTIONS)] = 10):
+    """Suggested event indices of ``label``: change points of the standardised derivative
+    of the channels, strongest first, leaving out events of that label already there."""
+    row = released(db, repository.recording(db, ws.id, recording_id))
+    return viewer.suggestions(store, row, label=label, limit=limit)

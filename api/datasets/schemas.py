@@ -80,3 +80,35 @@ class ImportOut(BaseModel):
     created: int
     existing: int
     recordings: list[RecordingOut]
+
+
+class SamplesOut(BaseModel):
+    """Samples of ``[start, stop)`` for a viewer. ``mode`` ``full``: every sample;
+    ``minmax``: per screen bucket its minimum (at the bucket's first index) and maximum (at
+    its middle index). ``values[c]`` is channel ``channels[c]`` at the indices ``x``."""
+
+    recording_id: str
+    start: int
+    stop: int
+    n_samples: int
+    sample_rate_hz: float
+    mode: str
+    channels: list[str]
+    x: list[int]
+    values: list[list[float]]
+
+
+class SuggestionOut(BaseModel):
+    index: int
+    t: float
+    strength: float
+    rank: int
+
+
+class SuggestionsOut(BaseModel):
+    """Suggested events of ``label``, strongest (rank 1) first; ``strength`` is the change
+    of the standardised derivative (≈ 1 on quiet signal)."""
+
+    recording_id: str
+    label: str
+    suggestions: list[SuggestionOut]
