@@ -47,6 +47,8 @@ def create_app(settings: ServiceSettings | None = None, job_events=None,
     from api.datasets.router import router as datasets
     from api.jobs.router import router as jobs
     from api.models.router import router as models
+    from api.web import install as install_web
+    from api.web import page_problem
 
     settings = settings or ServiceSettings()
     app = FastAPI(title="Transient", version="0.1.0",
@@ -58,13 +60,14 @@ def create_app(settings: ServiceSettings | None = None, job_events=None,
     app.state.sessions = make_sessionmaker(engine)
     app.state.store = ArtifactStore(settings.effective_artifacts_dir)
     app.state.job_events = job_events
+    app.state.web_secret = None  # set by the web app (api.web.install)
     app.state.metrics = Metrics(app.state.sessions, queue_length)
     app.add_middleware(BodyLimit, max_bytes=settings.max_json_bytes)
     app.add_middleware(RequestMiddleware, metrics=app.state.metrics)
 
     @app.exception_handler(Problem)
-    async def _problem(request: Request, exc: Problem) -> JSONResponse:
-        return problem_response(exc)
+    async def _problem(request: Request, exc: Problem) -> Response:
+        return page_problem(request, exc) or problem_response(exc)
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
@@ -105,4 +108,5 @@ def create_app(settings: ServiceSettings | None = None, job_events=None,
     app.include_router(datasets)
     app.include_router(jobs)
     app.include_router(models)
+    install_web(app)
     return app

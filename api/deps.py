@@ -35,10 +35,22 @@ DbSession = Annotated[Session, Depends(session, scope="function")]
 
 
 def workspace(request: Request, db: DbSession) -> Workspace:
-    """The caller's workspace; a missing, malformed, unknown or revoked key is one 401."""
+    """The caller's workspace; a missing, malformed, unknown or revoked key is one 401.
+
+    Without an ``Authorization`` header the web app's session cookie counts too (its
+    state-changing requests must carry the CSRF token: ``api.web.security``)."""
     from api.keys import verify
 
-    header = request.headers.get("authorization", "")
+    header = request.headers.get("authorization")
+    if header is None and request.app.state.web_secret is not None:
+        from api.web import security
+
+        web = security.request_session(request, db)
+        if web is not None:
+            if request.method in security.UNSAFE_METHODS:
+                security.check_csrf(web, request.headers.get(security.CSRF_HEADER))
+            return web.workspace
+    header = header or ""
     scheme, _, key = header.partition(" ")
     found = verify(db, key.strip()) if scheme.lower() == "bearer" else None
     if found is None:

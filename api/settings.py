@@ -65,7 +65,14 @@ class ServiceSettings(BaseSettings):
     log_format: Literal["json", "text"] = "json"
     log_level: Literal["debug", "info", "warning", "error", "critical"] = "info"
 
-    @field_validator("database_url", "broker_url", mode="before")
+    # web app (see api/web/): the secret that signs session cookies (default: a random one
+    # kept in <data-dir>/session-secret; set it when several API processes serve one site),
+    # how long a sign-in lasts, and how many recordings a comparison may replay
+    session_secret: str | None = Field(None, min_length=32)
+    session_hours: float = Field(12.0, gt=0, le=24 * 30)
+    max_compare_recordings: int = Field(500, gt=0)
+
+    @field_validator("database_url", "broker_url", "session_secret", mode="before")
     @classmethod
     def _blank_is_unset(cls, value: Any) -> Any:
         if isinstance(value, str) and not value.strip():

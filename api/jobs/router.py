@@ -22,16 +22,32 @@ def _events(request: Request) -> service.JobEvents:
     return getattr(request.app.state, "job_events", None) or service.JobEvents()
 
 
+def submit_and_dispatch(request: Request, db, store, workspace_id: str, body: JobCreate):
+    """Validate, store and commit a submission, then tell the executor (the API's and the
+    web app's submit both go through here)."""
+    submission = service.prepare(db, store, workspace_id, body)
+    db.commit()  # SQLite: no write lock held while the prepared data is stored
+    job = service.submit(db, store, workspace_id, body, submission,
+                         request.app.state.settings.max_running_jobs)
+    db.commit()
+    _events(request).submitted()
+    return job
+
+
+def cancel_and_revoke(request: Request, db, job):
+    """Cancel a job, commit, and send the executor its revocation hints."""
+    job = service.cancel_job(db, job)
+    hinted = repository.dispatched_pending(db, job.id)
+    db.commit()
+    _events(request).cancelled(hinted)
+    return job
+
+
 @router.post("/jobs", status_code=202, response_model=JobOut, responses=ERRORS)
 def submit_job(body: JobCreate, request: Request, response: Response,
                ws: deps.CurrentWorkspace, db: deps.DbSession, store: deps.Store):
     """Submit a search; 202 with the job (``queued`` or ``running``) and its Location."""
-    submission = service.prepare(db, store, ws.id, body)
-    db.commit()  # SQLite: no write lock held while the prepared data is stored
-    job = service.submit(db, store, ws.id, body, submission,
-                         request.app.state.settings.max_running_jobs)
-    db.commit()
-    _events(request).submitted()
+    job = submit_and_dispatch(request, db, store, ws.id, body)
     response.headers["Location"] = f"/v1/jobs/{job.id}"
     return service.views(db, [job])[0]
 
@@ -53,10 +69,7 @@ def get_job(job_id: str, ws: deps.CurrentWorkspace, db: deps.DbSession):
 def cancel_job(job_id: str, request: Request, ws: deps.CurrentWorkspace, db: deps.DbSession):
     """Cancel a queued or running job: no unit starts after this answers (409 if the job
     has already ended)."""
-    job = service.cancel_job(db, repository.job(db, ws.id, job_id))
-    hinted = repository.dispatched_pending(db, job.id)
-    db.commit()
-    _events(request).cancelled(hinted)
+    job = cancel_and_revoke(request, db, repository.job(db, ws.id, job_id))
     return service.views(db, [job])[0]
 
 
@@ -76,11 +89,16 @@ def job_report(job_id: str, ws: deps.CurrentWorkspace, db: deps.DbSession,
                store: deps.Store) -> HTMLResponse:
     """The training report: HTML with the papers' plots (409 until it has succeeded). The
     first request renders it (seconds); later ones are served from the store."""
-    job = service.succeeded(repository.job(db, ws.id, job_id), "report")
+    return HTMLResponse(report_html(db, store, repository.job(db, ws.id, job_id)))
+
+
+def report_html(db, store, job) -> str:
+    """The job's report, rendered on first request and then read from the store."""
+    job = service.succeeded(job, "report")
     if job.report_sha256 is None:
         final = service.final_record(db, job)
         db.commit()  # SQLite: no write lock held while plotting
         job.report_sha256 = service.render_report(store, job, final)
         db.commit()
     with store.open(job.report_sha256) as handle:
-        return HTMLResponse(handle.read().decode())
+        return handle.read().decode()

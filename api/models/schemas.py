@@ -46,9 +46,13 @@ class ModelOut(BaseModel):
 
 
 class Detection(BaseModel):
+    """A detection at sample ``index``; with events in the recording, its ``outcome`` in
+    the stream replay: ``hit`` or ``false_alarm``."""
+
     index: int
     t: float
     score: float
+    outcome: str | None = None
 
 
 class DetectOut(BaseModel):
@@ -60,5 +64,6 @@ class DetectOut(BaseModel):
     version: int
     samples: int
     detections: list[Detection]
+    missed: list[int] | None = None
     stream: dict[str, Any] | None
     threshold_baseline: dict[str, Any] | None

@@ -5,10 +5,11 @@ from __future__ import annotations
 
 from pathlib import PurePosixPath
 
+import numpy as np
 from sqlalchemy.orm import Session
 
 from api.datasets.service import as_problem, parse_events, upload_suffix
-from api.db import Model, ModelAlias, ModelVersion
+from api.db import Model, ModelAlias, ModelVersion, Recording
 from api.db.models import utcnow
 from api.errors import Unprocessable
 from api.storage import ArtifactStore
@@ -66,8 +67,7 @@ def detect(store: ArtifactStore, model: Model, row: ModelVersion, upload: Upload
     name = PurePosixPath(upload.filename or "").name or f"upload{suffix}"
     if PurePosixPath(name).suffix.lower() != suffix:
         name = f"{name}{suffix}"
-    with store.open(row.bundle_sha256) as handle:
-        detector, manifest = read_bundle(handle.read())
+    detector, manifest = load_version(store, row)
     try:
         recording = load_recording(upload.temp_path, file=name, group="detect",
                                    events=parse_events(fields.get("events")),
@@ -78,4 +78,31 @@ def detect(store: ArtifactStore, model: Model, row: ModelVersion, upload: Upload
         found = detect_recording(detector, manifest, recording)
     except ValueError as exc:
         raise Unprocessable(str(exc), field="file") from None
+    return DetectOut(model=model.name, version=row.version, **found)
+
+
+def load_version(store: ArtifactStore, row: ModelVersion):
+    """The version's ``(detector, manifest)`` from its bundle."""
+    with store.open(row.bundle_sha256) as handle:
+        return read_bundle(handle.read())
+
+
+def detect_stored(store: ArtifactStore, model: Model, row: ModelVersion,
+                  recording: Recording, loaded=None) -> DetectOut:
+    """The version's detections on a stored recording, classified against its events
+    (what the recording page overlays and a comparison counts). Nothing is stored.
+    ``loaded``: the version's ``load_version`` when it runs over many recordings."""
+    from api.datasets.viewer import recording_array
+    from core.recordings import Event
+    from core.recordings import Recording as CoreRecording
+
+    detector, manifest = loaded or load_version(store, row)
+    core = CoreRecording(recording.original_name or recording.id,
+                         np.asarray(recording_array(store, recording)),
+                         tuple(recording.channels), recording.sample_rate_hz, recording.group,
+                         tuple(Event(e["label"], e["index"]) for e in recording.events))
+    try:
+        found = detect_recording(detector, manifest, core)
+    except ValueError as exc:
+        raise Unprocessable(str(exc), field="recording") from None
     return DetectOut(model=model.name, version=row.version, **found)
