@@ -32,13 +32,13 @@ def home(request: Request, db: deps.DbSession):
 
 
 @router.get("/signin")
-def signin_page(request: Request, next: str | None = None):  # noqa: A002 (query name)
+def signin_page(request: Request, next: str | None = None):
     return render(request, "signin.html", None, next=safe_next(next))
 
 
 @router.post("/signin")
 def signin(request: Request, db: deps.DbSession, key: str = Form(max_length=300),
-           next: str | None = Form(None, max_length=2000)):  # noqa: A002
+           next: str | None = Form(None, max_length=2000)):
     """Exchange an API key for a session cookie; a wrong key shows the form again (401).
     A sign-in posted from another site is refused (its Origin differs: login CSRF)."""
     security.check_origin(request)

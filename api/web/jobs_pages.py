@@ -109,7 +109,7 @@ def _registered(db, job):
 def job_progress(job_id: str, request: Request, web: Web, db: deps.DbSession):
     """The progress fragment htmx polls; once the job has ended it stops polling and
     reloads the page (the report and the model appear)."""
-    job, view = _job(db, web, job_id)
+    _, view = _job(db, web, job_id)
     response = render(request, "_progress.html", web, job=view, final=FINAL)
     if view.status in FINAL and request.headers.get("hx-request"):
         response.headers["HX-Refresh"] = "true"

@@ -4,6 +4,7 @@ version's firing on a recording, and two versions compared recording by recordin
 from __future__ import annotations
 
 from fastapi import APIRouter, Request
+
 from api import deps
 from api.datasets import repository as datasets
 from api.datasets.router import released

@@ -6,7 +6,8 @@
 "use strict";
 
 (function () {
-  const PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2"];
+  // label colours: none of them the overlay's green, red or orange
+  const PALETTE = ["#1f77b4", "#8c564b", "#17becf", "#e377c2", "#393b79", "#bcbd22", "#7f7f7f", "#637939"];
   const COLOURS = {ghost: "#7b5ea7", hit: "#1a8a3a", fa: "#c62828", miss: "#e08a00", cursor: "#000"};
   const GRAB_PX = 6;
 
