@@ -62,11 +62,11 @@ def _baseline_outcome(detector, manifest, recording, data, label, replay, ours):
 
 def detect_recording(detector: Detector, manifest: Mapping[str, Any],
                      recording: Recording) -> dict[str, Any]:
-    """``{samples, detections: [{index, t, score, outcome}], missed, stream,
+    """``{samples, detections: [{index, t, score}], false_alarms, missed, stream,
     threshold_baseline}`` of one recording. When it carries events of the detector's label,
-    each detection's ``outcome`` is ``hit`` or ``false_alarm``, ``missed`` lists the events
-    no detection hit, and ``stream`` and ``threshold_baseline`` hold the replay's totals;
-    otherwise those are ``None``."""
+    ``false_alarms`` lists the detections in no event's interval (the others are hits),
+    ``missed`` the events no detection hit, and ``stream`` and ``threshold_baseline`` hold
+    the replay's totals; otherwise those are ``None``."""
     replay = manifest.get("replay", {})
     mode = replay.get("mode", "first")
     data = columns_for(detector, recording)
@@ -74,20 +74,17 @@ def detect_recording(detector: Detector, manifest: Mapping[str, Any],
     fired = detections(scores, detector.threshold, mode,
                        replay.get("refractory") or detector.window_length)
     found = [{"index": int(s), "t": float(s / detector.sample_rate_hz),
-              "score": float(scores[s]), "outcome": None} for s in fired]
+              "score": float(scores[s])} for s in fired]
     label = replay.get("label")
-    stream = baseline = missed = None
+    stream = baseline = missed = false_alarms = None
     if label is not None and recording.event_indices(label).size:
         outcome = classify_detections(recording.name, fired, recording.event_indices(label),
                                       npost=detector.npost,
                                       tolerance=replay.get("tolerance", 0),
                                       max_delay=replay.get("max_delay", 0))
         stream = summarise_replay([outcome], detector.sample_rate_hz)
-        false_alarms = set(outcome.false_alarms)
-        for d in found:
-            d["outcome"] = "false_alarm" if d["index"] in false_alarms else "hit"
-        missed = outcome.misses
+        false_alarms, missed = outcome.false_alarms, outcome.misses
         baseline = _baseline_outcome(detector, manifest, recording, data, label, replay,
                                      outcome)
-    return {"samples": int(data.shape[0]), "detections": found, "missed": missed,
-            "stream": stream, "threshold_baseline": baseline}
+    return {"samples": int(data.shape[0]), "detections": found, "false_alarms": false_alarms,
+            "missed": missed, "stream": stream, "threshold_baseline": baseline}

@@ -46,24 +46,22 @@ class ModelOut(BaseModel):
 
 
 class Detection(BaseModel):
-    """A detection at sample ``index``; with events in the recording, its ``outcome`` in
-    the stream replay: ``hit`` or ``false_alarm``."""
-
     index: int
     t: float
     score: float
-    outcome: str | None = None
 
 
 class DetectOut(BaseModel):
     """Where the detector fires on the uploaded recording; with events in the upload, the
-    stream-replay outcome too (hits, false alarms, misses, delays; SPEC §3) and the same
+    stream-replay outcome too: the detections that are false alarms (the others are hits),
+    the events missed, the totals (hits, false alarms, misses, delays; SPEC §3) and the same
     for the threshold baseline, with the ms the detector saved."""
 
     model: str
     version: int
     samples: int
     detections: list[Detection]
+    false_alarms: list[int] | None = None
     missed: list[int] | None = None
     stream: dict[str, Any] | None
     threshold_baseline: dict[str, Any] | None

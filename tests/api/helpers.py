@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import io
+import json
 import signal
 import socket
 import subprocess
 import sys
 import time
+import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import httpx
@@ -44,6 +47,19 @@ def counts(app) -> tuple[int, int]:
     return rows, blobs
 
 
+def folder_zip(folder: Path, mutate: Callable[[list], None] | None = None) -> bytes:
+    """A zip of a folder-format directory; ``mutate`` may change its labels first."""
+    labels = json.loads((folder / "labels.json").read_text())
+    if mutate is not None:
+        mutate(labels)
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("labels.json", json.dumps(labels))
+        for entry in labels:
+            z.write(folder / entry["file"], entry["file"])
+    return buffer.getvalue()
+
+
 TRANSIENT = str(Path(sys.executable).with_name("transient"))
 
 
@@ -53,21 +69,27 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start(data_dir: Path, port: int) -> subprocess.Popen:
+def start(data_dir: Path, port: int, log: Path | None = None,
+          timeout_s: float = 60) -> subprocess.Popen:
+    """``transient serve`` on ``port``; its output goes to pipes that :func:`stop` reads,
+    or to the file ``log`` for a long run (an unread pipe fills and blocks the service)."""
+    sink = open(log, "w") if log is not None else subprocess.PIPE
     process = subprocess.Popen([TRANSIENT, "serve", "--port", str(port), "--data-dir",
-                                str(data_dir)], stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
+                                str(data_dir)], stdout=sink, stderr=sink, text=True)
+    if log is not None:
+        sink.close()  # the child has its own copy
+    deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if process.poll() is not None:
-            raise AssertionError(f"serve exited: {process.stderr.read()}")
+            output = process.stderr.read() if log is None else log.read_text()
+            raise AssertionError(f"serve exited: {output}")
         try:
             if httpx.get(f"http://127.0.0.1:{port}/healthz", timeout=1).status_code == 200:
                 return process
         except httpx.TransportError:
             time.sleep(0.2)
     process.kill()
-    raise AssertionError("serve did not come up within 60 s")
+    raise AssertionError(f"serve did not come up within {timeout_s} s")
 
 
 def stop(process: subprocess.Popen) -> str:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import io
 import json
 import re
-import zipfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -23,7 +22,7 @@ from api.db import Job, JobUnit
 from core.preparation import PreparedData
 from core.recordings import load_folder, write_folder
 from core.search import JobSpec
-from tests.api.helpers import counts
+from tests.api.helpers import counts, folder_zip
 
 FOLDER = "tiny_snap"  # the folder's basename is the HTTP dataset's name as well
 
@@ -33,18 +32,6 @@ FOLDER = "tiny_snap"  # the folder's basename is the HTTP dataset's name as well
 def snap_folder(tiny_snap, tmp_path_factory) -> Path:
     """``tiny_snap`` (6 parts × 2 recordings, 3 channels) in the folder format."""
     return write_folder(tiny_snap.recordings, tmp_path_factory.mktemp("folders") / FOLDER)
-
-
-def folder_zip(folder: Path, mutate: Callable[[list], None] | None = None) -> bytes:
-    labels = json.loads((folder / "labels.json").read_text())
-    if mutate is not None:
-        mutate(labels)
-    buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("labels.json", json.dumps(labels))
-        for entry in labels:
-            z.write(folder / entry["file"], entry["file"])
-    return buffer.getvalue()
 
 
 def import_folder(client, auth, folder: Path, *, name: str | None = None,

@@ -7,11 +7,8 @@ never a downloaded browser) against a real ``transient serve`` process on a free
 
 from __future__ import annotations
 
-import io
-import json
 import os
 import shutil
-import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,7 +18,7 @@ import pytest
 
 from core.recordings import write_folder
 from core.simulation import simulate
-from tests.api.helpers import free_port, start, stop
+from tests.api.helpers import folder_zip, free_port, start, stop
 
 CHROMIUM = "/usr/bin/chromium"
 
@@ -45,22 +42,18 @@ class Service:
                             headers={"Authorization": f"Bearer {self.key}"})
 
 
-def folder_zip(directory: Path, *, drop_events_of: str | None = None) -> bytes:
-    """A zip of a folder-format directory; ``drop_events_of``: a file whose events are
-    removed (a recording left for the operator to label)."""
-    labels = json.loads((directory / "labels.json").read_text())
-    for entry in labels:
-        if entry["file"] == drop_events_of:
-            entry["events"] = []
-    buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
-        archive.writestr("labels.json", json.dumps(labels))
+def unlabelled_zip(directory: Path, file: str) -> bytes:
+    """A zip of a folder-format directory with ``file``'s events removed (a recording left
+    for the operator to label)."""
+    def drop(labels: list) -> None:
         for entry in labels:
-            archive.write(directory / entry["file"], entry["file"])
-    return buffer.getvalue()
+            if entry["file"] == file:
+                entry["events"] = []
+
+    return folder_zip(directory, drop)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def snap_folder(tmp_path_factory) -> tuple[Path, dict[str, int]]:
     """4 parts × 3 recordings of the simulated snap (as ``transient simulate`` writes them)
     and each file's true event index."""
@@ -70,10 +63,12 @@ def snap_folder(tmp_path_factory) -> tuple[Path, dict[str, int]]:
     return directory, {f"{r.name}.csv": r.events[0].index for r in dataset}
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def service(tmp_path_factory) -> Iterator[Service]:
-    data_dir, port = tmp_path_factory.mktemp("serve") / "data", free_port()
-    process = start(data_dir, port)
+    """One service for every browser test (a cold start takes tens of seconds here)."""
+    root, port = tmp_path_factory.mktemp("serve"), free_port()
+    data_dir = root / "data"
+    process = start(data_dir, port, log=root / "serve.log", timeout_s=300)
     try:
         yield Service(f"http://127.0.0.1:{port}", (data_dir / "api-key").read_text().strip(),
                       data_dir)
@@ -81,7 +76,7 @@ def service(tmp_path_factory) -> Iterator[Service]:
         stop(process)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def browser() -> Iterator:
     from playwright.sync_api import sync_playwright
 
@@ -144,8 +139,10 @@ UNNAMED = """
   const name = (el) => {
     if (el.getAttribute('aria-label')) return el.getAttribute('aria-label');
     const by = el.getAttribute('aria-labelledby');
-    if (by) return by.split(' ').map((i) => document.getElementById(i)?.textContent || '').join(' ');
-    if (el.labels && el.labels.length) return Array.from(el.labels).map((l) => l.textContent).join(' ');
+    if (by) return by.split(' ')
+      .map((i) => document.getElementById(i)?.textContent || '').join(' ');
+    if (el.labels && el.labels.length)
+      return Array.from(el.labels).map((l) => l.textContent).join(' ');
     if (el.tagName === 'INPUT' && ['submit', 'button'].includes(el.type)) return el.value;
     return (el.textContent || el.title || el.alt || '').trim();
   };

@@ -8,7 +8,7 @@ import io
 import re
 import zipfile
 
-from tests.web.conftest import csp_violations, folder_zip, sign_in, unnamed_controls
+from tests.web.conftest import csp_violations, sign_in, unlabelled_zip, unnamed_controls
 
 JOB_TIMEOUT_MS = 900_000  # a quick search on a shared 2-core machine
 
@@ -63,7 +63,7 @@ def test_sign_in_upload_label_train_compare_download(page, service, snap_folder,
     # upload: a zip dropped on the datasets page becomes a dataset
     page.get_by_label("Name", exact=True).fill("snap-web")
     drop_file(page, "[data-create-from-zip]", "snap-web.zip",
-              folder_zip(folder, drop_events_of=unlabelled), "application/zip")
+              unlabelled_zip(folder, unlabelled), "application/zip")
     page.wait_for_url(re.compile(r".*/datasets/[0-9a-f-]{36}$"))
     dataset_id = page.url.rsplit("/", 1)[1]
     assert page.locator("table[aria-label=Recordings] tbody tr").count() == len(truth)

@@ -6,7 +6,8 @@ import re
 
 import httpx
 
-from tests.web.conftest import csp_violations, folder_zip, unnamed_controls
+from tests.api.helpers import folder_zip
+from tests.web.conftest import csp_violations, unnamed_controls
 
 
 def dataset_via_api(service, folder, name: str) -> tuple[str, list[dict]]:
@@ -23,7 +24,8 @@ def tab_to(page, matches, limit: int = 150, backwards: bool = False) -> str:
     for _ in range(limit):
         page.keyboard.press("Shift+Tab" if backwards else "Tab")
         focused = page.evaluate("""() => { const e = document.activeElement;
-            return `${e.tagName} ${e.getAttribute('aria-label') || ''} ${e.textContent.trim().slice(0, 80)}`; }""")
+            const label = e.getAttribute('aria-label') || '';
+            return `${e.tagName} ${label} ${e.textContent.trim().slice(0, 80)}`; }""")
         if matches(focused):
             return focused
     raise AssertionError("no focusable element matched")
@@ -69,8 +71,7 @@ def test_keyboard_only_sign_in_navigate_and_label(page, service, snap_folder, sh
     assert unnamed_controls(page) == [] and csp_violations(page) == []
 
 
-def test_csp_blocks_inline_script_and_forms_need_the_csrf_token(page, service, snap_folder):
-    folder, _ = snap_folder
+def test_csp_blocks_inline_script_and_forms_need_the_csrf_token(page, service):
     page.goto("/signin")
     page.get_by_label("API key").fill(service.key)
     page.get_by_role("button", name="Sign in").click()
@@ -80,15 +81,16 @@ def test_csp_blocks_inline_script_and_forms_need_the_csrf_token(page, service, s
     assert "unsafe-inline" not in policy and "script-src 'self'" in policy
     # an injected inline script does not run, and the browser reports the violation
     page.evaluate("""() => { const s = document.createElement('script');
-                     s.textContent = 'window.__inlineRan = true;'; document.body.appendChild(s); }""")
+                     s.textContent = 'window.__inlineRan = true;';
+                     document.body.appendChild(s); }""")
     page.evaluate("""() => { const d = document.createElement('div');
                      d.innerHTML = '<img src=x onerror="window.__handlerRan = true">';
                      document.body.appendChild(d); }""")
     page.wait_for_function("window.__csp.length >= 2")
     assert page.evaluate("window.__inlineRan") is None
     assert page.evaluate("window.__handlerRan") is None
-    assert {v["directive"] for v in csp_violations(page)} <= {"script-src-elem",
-                                                             "script-src-attr"}
+    directives = {v["directive"] for v in csp_violations(page)}
+    assert directives <= {"script-src-elem", "script-src-attr"}
     # a state-changing request riding on the session cookie needs the CSRF token
     status = page.evaluate("""async () => (await fetch('/v1/datasets', {method: 'POST',
         headers: {'Content-Type': 'application/json'}, body: '{"name": "no-token"}'})).status""")

@@ -10,7 +10,8 @@ import numpy as np
 
 from core.recordings import write_folder
 from core.simulation import simulate
-from tests.web.conftest import folder_zip, sign_in
+from tests.api.helpers import folder_zip
+from tests.web.conftest import sign_in
 
 RUNS = 3
 

@@ -144,7 +144,9 @@
     state.suggestions.forEach((s) => vline(u, ctx, s.index, COLOURS.ghost, 1.5, [5, 4]));
     state.events.forEach((e, k) => vline(u, ctx, e.index, colourOf(e.label), k === state.selected ? 4 : 2));
     if (state.firing) {
-      state.firing.detections.forEach((d) => triangle(u, ctx, d.index, d.outcome === "false_alarm" || d.outcome === null && !state.firing.stream ? COLOURS.fa : COLOURS.hit, true));
+      // without events of the model's label every detection is a false alarm (SPEC §3)
+      const alarms = new Set(state.firing.false_alarms || state.firing.detections.map((d) => d.index));
+      state.firing.detections.forEach((d) => triangle(u, ctx, d.index, alarms.has(d.index) ? COLOURS.fa : COLOURS.hit, true));
       (state.firing.missed || []).forEach((m) => triangle(u, ctx, m, COLOURS.miss, false));
     }
     vline(u, ctx, state.cursor, COLOURS.cursor, 1, [2, 3]);
