@@ -19,8 +19,8 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from api.errors import PROBLEM_JSON
 
 #: routes whose bodies are streamed (and capped) by the multipart parser
-STREAMED = re.compile(r"^/v1/(datasets/[^/]+/(recordings|import)|"
-                      r"models/[^/]+/versions/[^/]+/detect)$")
+STREAMED = re.compile(r"^/(v1/(datasets/[^/]+/(recordings|import)|"
+                      r"models/[^/]+/versions/[^/]+/detect)|datasets/import)$")
 
 
 class BodyLimit:

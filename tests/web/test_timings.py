@@ -59,14 +59,6 @@ def test_page_timings_60_recordings_and_800k_samples(page, service, tmp_path, sh
     recording_runs = [timed(page, f"/recordings/{big.json()['id']}", plot=True)
                       for _ in range(RUNS)]
     shots.take(page, "recording-800k", full_page=False)
-    # zoom in to full resolution: a range of 1,000 samples comes whole
-    page.locator(".plot").first.focus()
-    for _ in range(9):
-        page.keyboard.press("+")
-    with page.expect_response(lambda r: "/data?start=" in r.url) as answer:
-        page.keyboard.press("+")
-    zoomed = answer.value.json()
-    assert zoomed["mode"] == "full" and zoomed["stop"] - zoomed["start"] < 2_000
     paint_ds = statistics.median(p for p, _ in dataset_runs)
     paint_rec = statistics.median(p for p, _ in recording_runs)
     ready_rec = statistics.median(r for _, r in recording_runs)
@@ -75,3 +67,12 @@ def test_page_timings_60_recordings_and_800k_samples(page, service, tmp_path, sh
           f"{paint_rec:.0f}, plot ready {ready_rec:.0f}")
     print("runs:", dataset_runs, recording_runs)
     assert all(r is not None and r > p for p, r in recording_runs)
+    # zoom in to full resolution: a range of 1,000 samples comes whole
+    page.locator(".plot").first.focus()
+    assert page.get_attribute("#viewer", "data-loaded") == "minmax 0 800000"
+    for _ in range(10):
+        page.keyboard.press("+")
+    page.wait_for_selector("#viewer[data-loaded^='full ']")
+    _, start, stop = page.get_attribute("#viewer", "data-loaded").split()
+    assert int(stop) - int(start) < 2_000  # every sample of the zoomed range
+    shots.take(page, "recording-800k-zoomed", full_page=False)

@@ -25,7 +25,7 @@
   const state = {
     events: JSON.parse(root.dataset.events), saved: root.dataset.events, undo: [],
     suggestions: [], firing: null, cursor: Math.floor(n / 2), selected: -1, plots: [],
-    range: [0, n - 1], loaded: null, syncing: false, fetchTimer: null,
+    range: [0, n - 1], loaded: null, syncing: false, ready: false, fetchTimer: null,
   };
   state.saved = JSON.stringify(state.events);
 
@@ -223,6 +223,7 @@
     if (state.loaded === key) return;
     const got = await api("GET", `/v1/recordings/${id}/data?start=${start}&stop=${stop}&max_points=${points}`);
     state.loaded = key;
+    root.dataset.loaded = `${got.mode} ${got.start} ${got.stop}`;  // what the plots show
     got.channels.forEach((name, c) => {
       const u = state.plots[c];
       if (u) u.setData([got.x, got.values[c]], false);
@@ -343,7 +344,7 @@
         hooks: {
           draw: [drawMarkers],
           setScale: [(u, key) => {
-            if (key !== "x" || state.syncing) return;
+            if (key !== "x" || state.syncing || !state.ready) return;  // not uPlot's own init
             setRange(u.scales.x.min, u.scales.x.max, u);
           }],
         },
@@ -359,7 +360,12 @@
     try {
       const first = await api("GET", `/v1/recordings/${id}/data?max_points=${points}`);
       state.loaded = `0:${n}:${points}`;
+      root.dataset.loaded = `${first.mode} ${first.start} ${first.stop}`;
       makePlots(first);
+      state.syncing = true;
+      state.plots.forEach((u) => u.setScale("x", {min: 0, max: n - 1}));
+      state.syncing = false;
+      state.ready = true;
       refresh();
       document.body.dataset.plotReady = String(performance.now());
     } catch (err) { status(`Could not load the samples: ${err.message}`, true); }
