@@ -46,8 +46,10 @@ def test_page_timings_60_recordings_and_800k_samples(page, service, tmp_path, sh
     np.savez(buffer, data=long, channels=np.array(["Fx", "Fy", "Fz", "Tx", "Ty", "Tz"]))
     with service.client() as api:
         ds = api.post("/v1/datasets", json={"name": "sixty"}).json()["id"]
-        assert api.post(f"/v1/datasets/{ds}/import", files={
-            "file": ("sixty.zip", folder_zip(folder), "application/zip")}).status_code == 201
+        sixty = api.post(f"/v1/datasets/{ds}/import", files={
+            "file": ("sixty.zip", folder_zip(folder), "application/zip")})
+        assert sixty.status_code == 201
+        short = sixty.json()["recordings"][0]
         big_ds = api.post("/v1/datasets", json={"name": "long-log",
                                                 "sample_rate_hz": 250}).json()["id"]
         big = api.post(f"/v1/datasets/{big_ds}/recordings", data={"group": "cell1"},
@@ -56,16 +58,21 @@ def test_page_timings_60_recordings_and_800k_samples(page, service, tmp_path, sh
     sign_in(page, service.key)
     dataset_runs = [timed(page, f"/datasets/{ds}", plot=False) for _ in range(RUNS)]
     assert page.locator("table[aria-label=Recordings] tbody tr").count() == 60
+    # the peer, in the same browser: a recording of a few hundred samples
+    short_runs = [timed(page, f"/recordings/{short['id']}", plot=True) for _ in range(RUNS)]
     recording_runs = [timed(page, f"/recordings/{big.json()['id']}", plot=True)
                       for _ in range(RUNS)]
     shots.take(page, "recording-800k", full_page=False)
     paint_ds = statistics.median(p for p, _ in dataset_runs)
     paint_rec = statistics.median(p for p, _ in recording_runs)
     ready_rec = statistics.median(r for _, r in recording_runs)
+    ready_short = statistics.median(r for _, r in short_runs)
     print(f"\nweb timings (median of {RUNS}, ms): dataset page of 60 recordings: first paint "
           f"{paint_ds:.0f}; recording of 800,000 samples × 6 channels: first paint "
-          f"{paint_rec:.0f}, plot ready {ready_rec:.0f}")
-    print("runs:", dataset_runs, recording_runs)
+          f"{paint_rec:.0f}, plot ready {ready_rec:.0f}; peer, recording of "
+          f"{short['n_samples']} samples: plot ready {ready_short:.0f} "
+          f"(ratio {ready_rec / ready_short:.2f})")
+    print("runs:", dataset_runs, recording_runs, short_runs)
     assert all(r is not None and r > p for p, r in recording_runs)
     # zoom in to full resolution: a range of 1,000 samples comes whole
     page.locator(".plot").first.focus()
