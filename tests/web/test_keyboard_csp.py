@@ -112,3 +112,31 @@ def test_csp_blocks_inline_script_and_forms_need_the_csrf_token(page, service):
         names = {d["name"] for d in api.get("/v1/datasets").json()}
     assert "with-token" in names and "no-token" not in names and "forged" not in names
     assert re.fullmatch(r"[0-9a-f]{64}", token)
+
+
+def test_a_marker_dragged_moves_its_event_and_undo_puts_it_back(page, service, snap_folder):
+    folder, _ = snap_folder
+    _, recordings = dataset_via_api(service, folder, "drag")
+    target = recordings[1]
+    event = target["events"][0]["index"]
+    page.goto("/signin")
+    page.get_by_label("API key").fill(service.key)
+    page.get_by_role("button", name="Sign in").click()
+    page.goto(f"/recordings/{target['id']}")
+    page.wait_for_selector("body[data-plot-ready]")
+    over = page.locator(".plot .u-over").first
+    box = over.bounding_box()
+    # where uPlot draws the event's marker, in page pixels
+    x = box["x"] + box["width"] * event / (target["n_samples"] - 1)
+    y = box["y"] + box["height"] / 2
+    page.mouse.move(x, y)
+    page.mouse.down()
+    page.mouse.move(x + 40, y, steps=5)
+    page.mouse.up()
+    moved = int(page.locator("[data-events-table] tr").first.locator("td").nth(1).inner_text())
+    assert moved > event + 5
+    assert page.locator("[data-events-table] tr").count() == 1  # moved, not added
+    page.get_by_role("button", name="Undo").click()
+    back = int(page.locator("[data-events-table] tr").first.locator("td").nth(1).inner_text())
+    assert back == event
+    assert csp_violations(page) == []
