@@ -10,6 +10,7 @@ from fastapi.responses import JSONResponse, Response
 from sqlalchemy import text
 from starlette.exceptions import HTTPException
 
+from api import apidocs, openapi
 from api.db import make_engine, make_sessionmaker
 from api.errors import PROBLEM_JSON, Problem
 from api.observability.metrics import Metrics
@@ -51,7 +52,8 @@ def create_app(settings: ServiceSettings | None = None, job_events=None,
     from api.web import page_problem
 
     settings = settings or ServiceSettings()
-    app = FastAPI(title="Transient", version="0.1.0",
+    app = FastAPI(title="Transient", version="0.1.0", docs_url=None, redoc_url=None,
+                  generate_unique_id_function=openapi.operation_id,
                   description="Training-as-a-service for detectors of contact-force "
                               "transients (Stolt et al.; Karlsson et al.).")
     engine = make_engine(settings.effective_database_url)
@@ -108,5 +110,7 @@ def create_app(settings: ServiceSettings | None = None, job_events=None,
     app.include_router(datasets)
     app.include_router(jobs)
     app.include_router(models)
+    openapi.install(app)
+    apidocs.install(app)
     install_web(app)
     return app

@@ -6,11 +6,13 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Annotated
 
-from fastapi import Depends, Request
+from fastapi import Depends, Request, Security
+from fastapi.security import HTTPAuthorizationCredentials
 from sqlalchemy.orm import Session
 
 from api.db import Workspace
 from api.errors import Unauthorized
+from api.openapi import BEARER
 from api.storage import ArtifactStore
 
 
@@ -34,8 +36,12 @@ def store(request: Request) -> ArtifactStore:
 DbSession = Annotated[Session, Depends(session, scope="function")]
 
 
-def workspace(request: Request, db: DbSession) -> Workspace:
+def workspace(request: Request, db: DbSession,
+              bearer: Annotated[HTTPAuthorizationCredentials | None, Security(BEARER)],
+              ) -> Workspace:
     """The caller's workspace; a missing, malformed, unknown or revoked key is one 401.
+    Through ``BEARER`` every operation that depends on this one lists the bearer scheme
+    in the OpenAPI document.
 
     Without an ``Authorization`` header the web app's session cookie counts too (its
     state-changing requests must carry the CSRF token: ``api.web.security``)."""
@@ -50,9 +56,7 @@ def workspace(request: Request, db: DbSession) -> Workspace:
             if request.method in security.UNSAFE_METHODS:
                 security.check_csrf(web, request.headers.get(security.CSRF_HEADER))
             return web.workspace
-    header = header or ""
-    scheme, _, key = header.partition(" ")
-    found = verify(db, key.strip()) if scheme.lower() == "bearer" else None
+    found = verify(db, bearer.credentials.strip()) if bearer is not None else None
     if found is None:
         raise Unauthorized("a valid API key is required: Authorization: Bearer <key>")
     return found

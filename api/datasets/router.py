@@ -10,6 +10,7 @@ from fastapi import APIRouter, Query, Request, Response
 from starlette.concurrency import run_in_threadpool
 
 from api import deps
+from api.openapi import multipart_body
 from api.uploads.multipart import FormLimits, parse_form
 from core.suggestions import MAX_SUGGESTIONS
 
@@ -76,7 +77,9 @@ def get_dataset(dataset_id: str, ws: deps.CurrentWorkspace,
 
 
 @router.post("/datasets/{dataset_id}/recordings", status_code=201,
-             response_model=RecordingOut, responses={**ERRORS, 200: {"model": RecordingOut}})
+             response_model=RecordingOut, responses={**ERRORS, 200: {
+                 "model": RecordingOut, "description": "the same bytes were stored already"}},
+             openapi_extra=multipart_body("RecordingUpload"))
 async def upload_recording(dataset_id: str, request: Request, response: Response,
                            ws: deps.CurrentWorkspace,
                            db: deps.DbSession,
@@ -123,7 +126,7 @@ def delete_recording(recording_id: str, ws: deps.CurrentWorkspace,
 
 
 @router.post("/datasets/{dataset_id}/import", status_code=201, response_model=ImportOut,
-             responses=ERRORS)
+             responses=ERRORS, openapi_extra=multipart_body("ArchiveUpload"))
 async def import_recordings(dataset_id: str, request: Request, ws: deps.CurrentWorkspace,
                             db: deps.DbSession, store: deps.Store):
     """Bulk upload: a zip in the folder format (multipart field ``file``); all or nothing."""

@@ -74,7 +74,8 @@ def cancel_job(job_id: str, request: Request, ws: deps.CurrentWorkspace, db: dep
 
 
 @router.get("/jobs/{job_id}/results", responses={**ERRORS, 200: {
-    "content": {"application/json": {}}, "description": "the job result (SPEC §5)"}})
+    "content": {"application/json": {"schema": {"type": "object", "title": "JobResult"}}},
+    "description": "the job result (SPEC §5): stages, split, warnings, selected, model"}})
 def job_results(job_id: str, ws: deps.CurrentWorkspace, db: deps.DbSession,
                 store: deps.Store) -> Response:
     """The job result: ``stages`` tables, ``selected`` and ``timings`` (409 until it has

@@ -11,6 +11,7 @@ from starlette.concurrency import run_in_threadpool
 from api import deps
 from api.datasets.router import PROBLEM, uploaded_form
 from api.jobs.schemas import MODEL_NAME
+from api.openapi import binary, multipart_body
 
 from . import repository, service
 from .schemas import ALIAS, AliasOut, AliasSet, DetectOut, ModelOut, VersionOut
@@ -46,8 +47,8 @@ def _matches(if_none_match: str | None, etag: str) -> bool:
 
 
 @router.get("/models/{name}/versions/{version}/bundle", response_model=None,
-            responses={**ERRORS, 200: {"content": {"application/zip": {}},
-                                       "description": "the bundle (SPEC §4)"},
+            response_class=Response,
+            responses={**ERRORS, 200: binary("application/zip", "the bundle (SPEC §4)"),
                        304: {"description": "the client's copy (If-None-Match) is current"}})
 def download_bundle(name: ModelName, version: str, ws: deps.CurrentWorkspace,
                     db: deps.DbSession, store: deps.Store,
@@ -71,7 +72,8 @@ def put_alias(name: ModelName, alias: Annotated[str, Path(pattern=ALIAS)], body:
 
 
 @router.post("/models/{name}/versions/{version}/detect", response_model=DetectOut,
-             responses={**ERRORS, 413: PROBLEM, 415: PROBLEM})
+             responses={**ERRORS, 413: PROBLEM, 415: PROBLEM},
+             openapi_extra=multipart_body("DetectUpload"))
 async def detect(name: ModelName, version: str, request: Request, ws: deps.CurrentWorkspace,
                  db: deps.DbSession, store: deps.Store):
     """Run the version on an uploaded recording (multipart ``file``, optional ``events``
