@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from . import db, demo, detect, fit, keys, serve, simulate, train, worker
+from . import db, demo, detect, fit, jobs, keys, models, remote, serve, simulate, train, worker
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -15,7 +15,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Train, evaluate and run detectors of contact-force transients.",
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (demo, simulate, fit, train, detect, serve, worker, db, keys):
+    for module in (demo, simulate, fit, train, detect, serve, worker, db, keys, remote,
+                   jobs, models):
         module.register(commands)
     return parser
 

@@ -10,19 +10,15 @@ never saw, against the threshold baseline.
 from __future__ import annotations
 
 import argparse
-import io
 import socket
 import subprocess
 import sys
 import tempfile
 import time
-import zipfile
 from datetime import UTC, datetime
 from pathlib import Path
 
 from rich.console import Console
-
-FINAL = ("succeeded", "failed", "cancelled")
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -66,59 +62,26 @@ def start_service(data_dir: Path, console: Console) -> tuple[str, subprocess.Pop
     raise RuntimeError("the service did not answer within 60 s")
 
 
-def _check(answer, status: int):
-    if answer.status_code != status:
-        raise RuntimeError(f"{answer.request.method} {answer.request.url.path} answered "
-                           f"{answer.status_code}: {answer.text[:500]}")
-    return answer
-
-
-def simulated(directory: Path) -> tuple[bytes, Path]:
-    """The snap dataset as a zip of the folder format, and one held-out recording (a part
-    of its own, another seed) in a folder with its labels.json."""
+def simulated(directory: Path) -> tuple[Path, Path]:
+    """The snap dataset in the folder format, and one held-out recording (a part of its
+    own, another seed) in a folder with its labels.json."""
     from core.recordings.folder import write_folder
     from core.simulation import simulate
 
     folder = write_folder(simulate("snap", seed=0), directory / "snap")
     held_out = write_folder(simulate("snap", parts=1, per_part=1, seed=2026), directory /
                             "held-out")
-    buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w") as archive:
-        for path in sorted(folder.iterdir()):
-            archive.write(path, path.name)
-    return buffer.getvalue(), next(held_out.glob("*.csv"))
-
-
-def follow(client, job_id: str, console: Console) -> dict:
-    """Poll the job, drawing one progress bar per stage, until it ends."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
-
-    with Progress(TextColumn("   {task.description:<12}"), BarColumn(), MofNCompleteColumn(),
-                  console=console) as bar:
-        tasks: dict[str, int] = {}
-        while True:
-            job = _check(client.get(f"/v1/jobs/{job_id}"), 200).json()
-            p = job["progress"]
-            if p["stage"] not in tasks:
-                for task in tasks.values():  # earlier stages are complete
-                    bar.update(task, completed=bar.tasks[task].total)
-                tasks[p["stage"]] = bar.add_task(p["stage"], total=max(p["total"], 1))
-            bar.update(tasks[p["stage"]], completed=p["done"], total=max(p["total"], 1))
-            if job["status"] in FINAL:
-                return job
-            time.sleep(0.3)
+    return folder, next(held_out.glob("*.csv"))
 
 
 def run(args: argparse.Namespace) -> int:
+    """The flow of the remote commands, through the same client (``api.client``)."""
     import httpx
 
-    from core.bundle import read_bundle
-    from core.detection import detect_recording
-    from core.recordings import load_recording
+    from api.client import ApiError, Client
 
     from . import UserError
-    from .detect import listed_events
-    from .render import print_selected
+    from .jobs import follow
 
     console = Console()
     data_dir = args.data_dir.resolve()
@@ -138,43 +101,27 @@ def run(args: argparse.Namespace) -> int:
             key = key_file.read_text().strip()
         except OSError as exc:
             raise UserError(f"no API key at {key_file}: {exc}") from None
-        client = httpx.Client(base_url=url, timeout=120,
-                              headers={"Authorization": f"Bearer {key}"})
-        with tempfile.TemporaryDirectory(prefix="transient-demo-") as scratch:
-            archive, held_out = simulated(Path(scratch))
+        with Client(url, key) as client, \
+                tempfile.TemporaryDirectory(prefix="transient-demo-") as scratch:
+            folder, held_out = simulated(Path(scratch))
             stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
-            dataset = _check(client.post("/v1/datasets", json={"name": f"snap-{stamp}"}),
-                             201).json()
-            imported = _check(client.post(f"/v1/datasets/{dataset['id']}/import",
-                                          files={"file": ("snap.zip", archive,
-                                                          "application/zip")}), 201).json()
+            dataset = client.create_dataset(f"snap-{stamp}")
+            imported = client.import_folder(dataset.id, folder)
             console.print(f"[bold]2.[/] simulated the snap motion and imported "
-                          f"{imported['created']} recordings into dataset {dataset['name']}")
-            job = _check(client.post("/v1/jobs", json={
-                "dataset_id": dataset["id"], "event": "snap", "profile": args.profile,
-                "model_name": "snap-demo"}), 202).json()
-            console.print(f"[bold]3.[/] submitted a {args.profile} search: job {job['id']}")
-            job = follow(client, job["id"], console)
-            if job["status"] != "succeeded":
-                raise UserError(f"the job {job['status']}: {job['error']}")
-            result = _check(client.get(f"/v1/jobs/{job['id']}/results"), 200).json()
+                          f"{imported.created} recordings into dataset {dataset.name}")
+            job = client.submit_job(dataset.id, "snap", profile=args.profile,
+                                    model_name="snap-demo")
+            console.print(f"[bold]3.[/] submitted a {args.profile} search: job {job.id}")
+            job = follow(client, job.id, console)
+            if job.status != "succeeded":
+                raise UserError(f"the job {job.status}: {job.error}")
+            result = client.job_result(job.id)
             model = result["model"]
-            print_selected(result["selected"], console)
-            bundle = out / f"{model['name']}-v{model['version']}.zip"
-            path = f"/v1/models/{model['name']}/versions/{model['version']}"
-            bundle.write_bytes(_check(client.get(f"{path}/bundle"), 200).content)
-            report = out / f"report-{job['id']}.html"
-            report.write_bytes(_check(client.get(f"/v1/jobs/{job['id']}/report"), 200).content)
-            console.print(f"[bold]4.[/] registered {model['name']} version {model['version']};"
-                          f" bundle {bundle}, report {report}")
-            detector, manifest = read_bundle(bundle)
-            recording = load_recording(held_out, file=held_out.name, group="held-out",
-                                       events=listed_events(held_out),
-                                       sample_rate_hz=detector.sample_rate_hz)
-            found = detect_recording(detector, manifest, recording)
-        _print_held_out(found, recording, console)
-        _print_validation(result["selected"], console)
-    except (httpx.HTTPError, RuntimeError) as exc:
+            bundle = client.download_bundle(model["name"], model["version"],
+                                            out / f"{model['name']}-v{model['version']}.zip")
+            report = client.job_report(job.id, out / f"report-{job.id}.html")
+            _print_outcome(result, model, bundle, report, held_out, console)
+    except (ApiError, httpx.HTTPError, RuntimeError) as exc:
         raise UserError(str(exc)) from None
     finally:
         if process is not None:
@@ -182,6 +129,27 @@ def run(args: argparse.Namespace) -> int:
             process.wait(30)
     console.print(f"done in {time.monotonic() - started:.0f} s")
     return 0
+
+
+def _print_outcome(result: dict, model: dict, bundle: Path, report: Path, held_out: Path,
+                   console: Console) -> None:
+    """The selected detector, then the bundle alone on the held-out part (numpy only)."""
+    from core.bundle import read_bundle
+    from core.detection import detect_recording
+    from core.recordings import load_recording
+
+    from .detect import listed_events
+    from .render import print_selected
+
+    print_selected(result["selected"], console)
+    console.print(f"[bold]4.[/] registered {model['name']} version {model['version']};"
+                  f" bundle {bundle}, report {report}")
+    detector, manifest = read_bundle(bundle)
+    recording = load_recording(held_out, file=held_out.name, group="held-out",
+                               events=listed_events(held_out),
+                               sample_rate_hz=detector.sample_rate_hz)
+    _print_held_out(detect_recording(detector, manifest, recording), recording, console)
+    _print_validation(result["selected"], console)
 
 
 def _print_validation(selected: dict, console: Console) -> None:

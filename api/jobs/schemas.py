@@ -32,13 +32,19 @@ class JobCreate(BaseModel):
 class Progress(BaseModel):
     """Where the job is: the current ``stage`` (number ``stage_number`` of ``stages``) and
     how many of its units are ``done`` out of ``total``. Later stages are built from the
-    earlier ones' results, so the job's total is known only at the end."""
+    earlier ones' results, so the job's total is known only at the end.
+
+    ``eta_s`` estimates the seconds until the current stage's units are all done: the
+    units still to run × the mean run time of its done units ÷ how many ran at once so far
+    (their summed run time over the stage's wall time since its first unit started, at
+    least 1). It is null until one of the stage's units is done, and once the job ends."""
 
     stage: str
     stage_number: int
     stages: int
     done: int
     total: int
+    eta_s: float | None = None
 
 
 class UnitCounts(BaseModel):

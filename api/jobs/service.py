@@ -12,11 +12,13 @@ from __future__ import annotations
 import json
 import re
 from dataclasses import dataclass
+from datetime import datetime
 
 from sqlalchemy.orm import Session
 
 from api.datasets import repository as datasets
 from api.db import FINAL_STATUSES, Job
+from api.db.models import utcnow
 from api.errors import Conflict, Unprocessable
 from api.storage import ArtifactStore
 from core.preparation import PreparedData
@@ -144,8 +146,23 @@ def views(session: Session, jobs: list[Job]) -> list[JobOut]:
     return [_view(job, counts.get(job.id, {})) for job in jobs]
 
 
-def _view(job: Job, stages: dict[str, dict[str, int]]) -> JobOut:
+def eta_seconds(stage: dict, now: datetime) -> float | None:
+    """The current stage's ETA from its unit counts (``schemas.Progress`` says how)."""
+    done, left = stage.get("done", 0), stage.get("total", 0) - stage.get("done", 0)
+    first = stage.get("first_started")
+    if done == 0 or first is None:
+        return None
+    if left <= 0:
+        return 0.0
+    busy = stage["done_seconds"]
+    wall = (now - first).total_seconds()
+    at_once = max(1.0, busy / wall) if wall > 0 else 1.0
+    return round(left * (busy / done) / at_once, 1)
+
+
+def _view(job: Job, stages: dict[str, dict]) -> JobOut:
     current = stages.get(job.stage, {"total": 0, "done": 0})
+    eta = eta_seconds(current, utcnow()) if job.status == "running" else None
     summed = {k: sum(s[k] for s in stages.values())
               for k in ("total", "done", "failed", "redelivered")}
     base = f"/v1/jobs/{job.id}"
@@ -154,7 +171,7 @@ def _view(job: Job, stages: dict[str, dict[str, int]]) -> JobOut:
         spec=job.spec, error=job.error,
         progress=Progress(stage=job.stage, stage_number=job.stage_number,
                           stages=job.stage_count, done=current["done"],
-                          total=current["total"]),
+                          total=current["total"], eta_s=eta),
         units=UnitCounts(**summed),
         timings=Timings(created_at=job.created_at, started_at=job.started_at,
                         finished_at=job.finished_at, cancelled_at=job.cancelled_at),
