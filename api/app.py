@@ -50,6 +50,7 @@ def create_app(settings: ServiceSettings | None = None, job_events=None,
     from api.models.router import router as models
     from api.web import install as install_web
     from api.web import page_problem
+    from api.webhooks.router import router as webhooks
 
     settings = settings or ServiceSettings()
     app = FastAPI(title="Transient", version="0.1.0", docs_url=None, redoc_url=None,
@@ -110,6 +111,7 @@ def create_app(settings: ServiceSettings | None = None, job_events=None,
     app.include_router(datasets)
     app.include_router(jobs)
     app.include_router(models)
+    app.include_router(webhooks)
     openapi.install(app)
     apidocs.install(app)
     install_web(app)

@@ -61,6 +61,18 @@ class ServiceSettings(BaseSettings):
     redispatch_after_s: float = Field(30.0, gt=0)
     relay_interval_s: float = Field(1.0, gt=0)
 
+    # webhooks (see api/webhooks and workers/webhooks.py): a job's notify_url is POSTed
+    # from the service itself, so by default it may not point at loopback, private,
+    # link-local or other non-public addresses (SSRF); WEBHOOK_ALLOWED_HOSTS (comma
+    # separated; ``*.example.com`` matches subdomains) restricts targets to those hosts
+    # and lets them be internal; WEBHOOK_ALLOW_PRIVATE lifts the address check for all
+    webhook_allowed_hosts: str = ""
+    webhook_allow_private: bool = False
+    webhook_max_attempts: int = Field(8, gt=0, le=50)
+    webhook_retry_base_s: float = Field(5.0, gt=0)
+    webhook_retry_max_s: float = Field(3600.0, gt=0)
+    webhook_timeout_s: float = Field(10.0, gt=0, le=300)
+
     # logs (see api/observability/logs.py): one JSON object per line, or text for a terminal
     log_format: Literal["json", "text"] = "json"
     log_level: Literal["debug", "info", "warning", "error", "critical"] = "info"
@@ -160,6 +172,12 @@ class ServiceSettings(BaseSettings):
         import os
 
         return self.workers or os.cpu_count() or 1
+
+    @property
+    def webhook_hosts(self) -> tuple[str, ...]:
+        """``TRANSIENT_WEBHOOK_ALLOWED_HOSTS`` as lower-case host patterns (empty: any)."""
+        return tuple(h.strip().lower() for h in self.webhook_allowed_hosts.split(",")
+                     if h.strip())
 
     @property
     def is_embedded(self) -> bool:

@@ -1,5 +1,6 @@
-"""What ``transient serve`` runs beside the HTTP app: the supervisor thread and, in the
-embedded mode, the local pool; in the distributed mode, the broker publisher instead."""
+"""What ``transient serve`` runs beside the HTTP app: the supervisor thread, the webhook
+sender thread and, in the embedded mode, the local pool; in the distributed mode, the
+broker publisher instead."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ class ServiceRuntime(JobEvents):
     def __init__(self, settings: ServiceSettings) -> None:
         from .pool import LocalPool
         from .supervisor import Supervisor
+        from .webhooks import WebhookSender
 
         self.settings = settings
         self.publisher = None
@@ -28,11 +30,15 @@ class ServiceRuntime(JobEvents):
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self.supervisor.run, args=(self._stop,),
                                         daemon=True, name="supervisor")
+        self.webhooks = WebhookSender(settings)
+        self._webhooks = threading.Thread(target=self.webhooks.run, args=(self._stop,),
+                                          daemon=True, name="webhooks")
 
     def start(self) -> ServiceRuntime:
         if self.pool is not None:
             self.pool.start()
         self._thread.start()
+        self._webhooks.start()
         return self
 
     def request_stop(self) -> None:
@@ -45,7 +51,9 @@ class ServiceRuntime(JobEvents):
         """Stop the supervisor, then the local pool (each process finishes its unit)."""
         self._stop.set()
         self.supervisor.wake.set()
+        self.webhooks.wake.set()
         self._thread.join(30)
+        self._webhooks.join(30)
         if self.pool is not None:
             self.pool.stop()
 

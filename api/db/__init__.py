@@ -11,6 +11,7 @@ from .models import (
     ModelAlias,
     ModelVersion,
     Recording,
+    WebhookDelivery,
     Workspace,
 )
 from .session import (
@@ -33,6 +34,7 @@ __all__ = [
     "ModelAlias",
     "ModelVersion",
     "Recording",
+    "WebhookDelivery",
     "Workspace",
     "in_transaction",
     "make_engine",

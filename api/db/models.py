@@ -83,6 +83,10 @@ class Workspace(Base):
     id: Mapped[str] = mapped_column(String(36), primary_key=True, default=new_id)
     name: Mapped[str] = mapped_column(String(100), unique=True)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    #: signs the webhooks of the workspace's jobs (HMAC-SHA256); kept in clear because the
+    #: service must sign with it; shown to the user once, when made (api/webhooks)
+    webhook_secret: Mapped[str | None] = mapped_column(String(100), default=None)
+    webhook_secret_created_at: Mapped[datetime | None] = mapped_column(default=None)
 
     api_keys: Mapped[list[ApiKey]] = relationship(
         back_populates="workspace", cascade="all, delete-orphan", passive_deletes=True)
@@ -204,6 +208,8 @@ class Job(Base):
     result_sha256: Mapped[str | None] = mapped_column(String(64), default=None)
     report_sha256: Mapped[str | None] = mapped_column(String(64), default=None)
     error: Mapped[str | None] = mapped_column(Text, default=None)
+    #: where to POST {job_id, status, model} when the job ends (api/webhooks)
+    notify_url: Mapped[str | None] = mapped_column(String(2048), default=None)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     started_at: Mapped[datetime | None] = mapped_column(default=None)
     finished_at: Mapped[datetime | None] = mapped_column(default=None)
@@ -211,6 +217,41 @@ class Job(Base):
 
     def __repr__(self) -> str:
         return f"Job(id={self.id!r}, status={self.status!r}, stage={self.stage!r})"
+
+
+#: webhook delivery statuses: ``pending`` (due at ``next_attempt_at``), ``delivered``
+#: (a 2xx answer), ``failed`` (attempts exhausted, or the target refused for good)
+DELIVERY_STATUSES = ("pending", "delivered", "failed")
+
+
+class WebhookDelivery(Base):
+    """The outbox of webhooks: one row per ended job with a ``notify_url``, added in the
+    transaction of the job's final transition, sent after it by ``transient serve``
+    (``workers/webhooks.py``). ``payload`` is the exact body that is signed and sent on
+    every attempt; ``attempts`` counts the sends, the last answer is recorded."""
+
+    __tablename__ = "webhook_deliveries"
+    __table_args__ = (Index(None, "status", "next_attempt_at"),
+                      Index(None, "workspace_id", "created_at"))
+
+    id: Mapped[str] = mapped_column(String(36), primary_key=True, default=new_id)
+    workspace_id: Mapped[str] = mapped_column(
+        String(36), ForeignKey("workspaces.id", ondelete="CASCADE"))
+    job_id: Mapped[str] = mapped_column(
+        String(36), ForeignKey("jobs.id", ondelete="CASCADE"), index=True)
+    url: Mapped[str] = mapped_column(String(2048))
+    payload: Mapped[str] = mapped_column(Text)
+    status: Mapped[str] = mapped_column(String(16), default="pending")
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    next_attempt_at: Mapped[datetime] = mapped_column(default=utcnow)
+    last_attempt_at: Mapped[datetime | None] = mapped_column(default=None)
+    last_status_code: Mapped[int | None] = mapped_column(Integer, default=None)
+    last_error: Mapped[str | None] = mapped_column(Text, default=None)
+    delivered_at: Mapped[datetime | None] = mapped_column(default=None)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+    def __repr__(self) -> str:
+        return f"WebhookDelivery(job={self.job_id!r}, status={self.status!r})"
 
 
 class JobUnit(Base):

@@ -21,10 +21,11 @@ from datetime import datetime, timedelta
 from typing import Any
 
 from sqlalchemy import func, or_, select, update
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, object_session
 
 from api.db import Job, JobUnit, Workspace
 from api.db.models import utcnow
+from api.webhooks.service import job_ended
 
 
 @dataclass(frozen=True)
@@ -182,8 +183,10 @@ def cancel(session: Session, job: Job) -> Job:
 
 def _stop(job: Job, status: str, error: str | None) -> None:
     """End the job; its unfinished units stay as they are and are never claimed again
-    (claims, leases and dispatch all look at running jobs only)."""
+    (claims, leases and dispatch all look at running jobs only). Its webhook joins the
+    outbox in the same transaction."""
     job.status, job.error, job.finished_at = status, error, utcnow()
+    job_ended(object_session(job), job)
 
 
 # -- the supervisor's sweeps ------------------------------------------------------------

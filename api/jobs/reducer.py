@@ -22,6 +22,7 @@ from api.db import Job, JobUnit, read_only, transaction
 from api.db.models import utcnow
 from api.models.registry import register_version
 from api.storage import ArtifactStore
+from api.webhooks.service import job_ended
 from core.preparation import PreparedData
 from core.runtime import measure_latency
 from core.search import JobSpec, Stage, assemble, detector_from_record, next_stage
@@ -104,5 +105,6 @@ def advance(sessions: sessionmaker[Session], store: ArtifactStore, load: LoadPre
         result["model"] = {"name": job.model_name, "version": version.version}
         job.result_sha256 = store.put_bytes(json.dumps(result, indent=1).encode()).sha256
         job.status = "succeeded"
+        job_ended(session, job, result["model"])
         return "succeeded"
 

@@ -10,6 +10,7 @@ from fastapi.responses import HTMLResponse
 
 from api import deps
 from api.datasets.router import PROBLEM
+from api.webhooks.service import checked_notify_url
 
 from . import repository, service
 from .schemas import JobCreate, JobOut
@@ -47,6 +48,7 @@ def cancel_and_revoke(request: Request, db, job):
 def submit_job(body: JobCreate, request: Request, response: Response,
                ws: deps.CurrentWorkspace, db: deps.DbSession, store: deps.Store):
     """Submit a search; 202 with the job (``queued`` or ``running``) and its Location."""
+    checked_notify_url(body.notify_url, ws, request.app.state.settings)
     job = submit_and_dispatch(request, db, store, ws.id, body)
     response.headers["Location"] = f"/v1/jobs/{job.id}"
     return service.views(db, [job])[0]

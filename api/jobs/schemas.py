@@ -27,6 +27,9 @@ class JobCreate(BaseModel):
     seed: int = Field(default=0, ge=0, le=2**32 - 1)
     settings: dict[str, Any] = Field(default_factory=dict)
     stage_settings: dict[str, Any] = Field(default_factory=dict)
+    notify_url: str | None = Field(default=None, min_length=1, max_length=2048, description=(
+        "POST {job_id, status, model} there when the job ends, signed with the "
+        "workspace's webhook secret (X-Transient-Signature)"))
 
 
 class Progress(BaseModel):
@@ -73,4 +76,5 @@ class JobOut(BaseModel):
     units: UnitCounts
     timings: Timings
     error: str | None
+    notify_url: str | None = None
     links: dict[str, str]

@@ -96,7 +96,7 @@ def submit(session: Session, store: ArtifactStore, workspace_id: str, body: JobC
               model_name=body.model_name or default_model_name(spec.event), spec=spec.to_dict(),
               stage=first.name, stage_count=len(stage_names(spec)),
               prepared_sha256=prepared, samples_sha256=samples,
-              recordings=submission.recordings)
+              recordings=submission.recordings, notify_url=body.notify_url)
     session.add(job)
     session.flush()
     add_stage(session, job, first)
@@ -168,7 +168,7 @@ def _view(job: Job, stages: dict[str, dict]) -> JobOut:
     base = f"/v1/jobs/{job.id}"
     return JobOut(
         id=job.id, dataset_id=job.dataset_id, model_name=job.model_name, status=job.status,
-        spec=job.spec, error=job.error,
+        spec=job.spec, error=job.error, notify_url=job.notify_url,
         progress=Progress(stage=job.stage, stage_number=job.stage_number,
                           stages=job.stage_count, done=current["done"],
                           total=current["total"], eta_s=eta),

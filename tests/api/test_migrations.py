@@ -19,7 +19,7 @@ from api.db.session import READ_ONLY
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 TABLES = {"workspaces", "api_keys", "datasets", "recordings", "jobs", "job_units", "models",
-          "model_versions", "model_aliases"}
+          "model_versions", "model_aliases", "webhook_deliveries"}
 
 
 def differences(url: str) -> list:
@@ -50,7 +50,7 @@ def test_the_models_define_the_expected_tables():
 def test_upgrade_head_on_an_empty_database_matches_the_models(database_url):
     assert migrate.current(database_url) is None
     migrate.upgrade(database_url)
-    assert migrate.current(database_url) == migrate.head() == "0003"
+    assert migrate.current(database_url) == migrate.head() == "0005"
     assert tables(database_url) == TABLES | {"alembic_version"}
     assert differences(database_url) == []
     migrate.upgrade(database_url)  # idempotent
@@ -174,7 +174,8 @@ def test_a_batch_migration_of_a_parent_table_keeps_the_children_on_sqlite(tmp_pa
     try:
         migrate.upgrade(engine)
         with engine.begin() as conn:
-            conn.exec_driver_sql("INSERT INTO workspaces VALUES ('w1', 'w', '2026-01-01')")
+            conn.exec_driver_sql("INSERT INTO workspaces (id, name, created_at) "
+                                 "VALUES ('w1', 'w', '2026-01-01')")
             conn.exec_driver_sql("INSERT INTO api_keys VALUES "
                                  "('k1', 'w1', 'abcdefabcdef', 'h', '2026-01-01', NULL)")
         for action, revision in ((command.upgrade, "0002"), (command.downgrade, "0001")):
