@@ -6,7 +6,21 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from . import db, demo, detect, fit, jobs, keys, models, remote, serve, simulate, train, worker
+from . import (
+    db,
+    demo,
+    detect,
+    fit,
+    jobs,
+    keys,
+    models,
+    remote,
+    serve,
+    simulate,
+    train,
+    webhooks,
+    worker,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -16,7 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in (demo, simulate, fit, train, detect, serve, worker, db, keys, remote,
-                   jobs, models):
+                   jobs, models, webhooks):
         module.register(commands)
     return parser
 

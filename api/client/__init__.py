@@ -28,6 +28,7 @@ from typing import Any
 from api.datasets.schemas import DatasetOut, ImportOut, RecordingOut
 from api.jobs.schemas import JobOut
 from api.models.schemas import AliasOut, DetectOut, ModelOut, VersionOut
+from api.webhooks.schemas import DeliveryOut, SecretOut
 
 from .folder import import_folder
 from .http import ApiError, Http, Progress, ProgressFile
@@ -267,3 +268,14 @@ class Client:
                 "POST", f"/v1/models/{name}/versions/{version}/detect", idempotent=True,
                 data=data, files={"file": (path.name, handle, "application/octet-stream")})
         return DetectOut.model_validate(response.json())
+
+    # -- webhooks -----------------------------------------------------------------------
+    def rotate_webhook_secret(self) -> SecretOut:
+        """Create or replace the workspace's webhook secret; the answer holds it (once)."""
+        return SecretOut.model_validate(self._json("POST", "/v1/webhooks/secret",
+                                                   expect=(201,)))
+
+    def webhook_deliveries(self, job_id: str | None = None) -> list[DeliveryOut]:
+        params = {"job_id": job_id} if job_id else None
+        return [DeliveryOut.model_validate(d)
+                for d in self._json("GET", "/v1/webhooks/deliveries", params=params)]
