@@ -7,6 +7,8 @@ cannot see:
   (RFC 9457, ``application/problem+json``), FastAPI's own 422 ``HTTPValidationError``
   included (the app renders validation errors as problems too), and an authenticated
   operation lists 401;
+- a success body declared by its media type alone (a zip, a PNG, HTML) is typed as a
+  file or text;
 - the upload routes parse their multipart body themselves (``api.uploads.multipart``,
   streaming with limits), so FastAPI sees no body; they declare it with
   :func:`multipart_body`, whose schemas (``RecordingUpload``, ``ArchiveUpload``,
@@ -85,6 +87,11 @@ MULTIPART_SCHEMAS: dict[str, dict[str, Any]] = {
                                                       "recorded with (splits are by group)",
                       "examples": ["part03"]},
             "events": _EVENTS,
+            "attributes": {"type": "string", "description": "JSON object of scalars kept "
+                                                           "with the recording",
+                           "examples": ['{"operator": "anna"}']},
+            "sample_rate_hz": {"type": "number", "description": "the file's rate, when it "
+                                                               "has no time column"},
             "topic": _TOPIC,
             "time_column": {"type": "string", "description": "CSV: the time column's name "
                                                             "(default `t`, or `timestamp`)"},
@@ -142,6 +149,20 @@ def _problem_response(status: int, existing: dict[str, Any] | None) -> dict[str,
             "content": {PROBLEM_JSON: {"schema": PROBLEM_REF}}}
 
 
+def _typed_content(response: dict[str, Any]) -> None:
+    """A success body a route declared by media type alone gets its type: text, or a file
+    (``application/zip``, ``image/png``, …), so generated clients read it as such; the
+    untyped JSON that FastAPI adds beside such a body (the default response class) goes."""
+    content = response.get("content", {})
+    if len(content) > 1 and content.get("application/json", {}).get("schema", {}) == {}:
+        content.pop("application/json", None)
+    for media, entry in content.items():
+        if entry.get("schema") or media == "application/json" or media.endswith("+json"):
+            continue
+        entry["schema"] = ({"type": "string"} if media.startswith("text/")
+                           else {"type": "string", "format": "binary"})
+
+
 def _complete_operation(operation: dict[str, Any]) -> None:
     responses = operation.setdefault("responses", {})
     if operation.get("security"):
@@ -149,6 +170,8 @@ def _complete_operation(operation: dict[str, Any]) -> None:
     for code in list(responses):
         if code.isdigit() and int(code) >= 400:
             responses[code] = _problem_response(int(code), responses[code])
+        else:
+            _typed_content(responses[code])
 
 
 def _drop_unused(schema: dict[str, Any]) -> None:

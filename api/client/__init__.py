@@ -113,6 +113,15 @@ class Client:
         """The workspace's dataset of that name (or id), or None."""
         return next((d for d in self.datasets() if name_or_id in (d.name, d.id)), None)
 
+    def delete_dataset(self, dataset_id: str) -> None:
+        """``DELETE /v1/datasets/{id}`` (409 while a queued or running job uses it)."""
+        self.http.request("DELETE", f"/v1/datasets/{dataset_id}", expect=(204,))
+
+    def export_dataset(self, dataset_id: str, out: str | Path) -> Path:
+        """Save the dataset as a zip of the folder format (``…/export``) to ``out``."""
+        self.http.download(f"/v1/datasets/{dataset_id}/export", Path(out))
+        return Path(out)
+
     def ensure_dataset(self, name: str) -> DatasetOut:
         """The dataset of that name, created if there is none."""
         found = self.find_dataset(name)
@@ -159,8 +168,18 @@ class Client:
                              batch_bytes=batch_bytes)
 
     def recordings(self, dataset_id: str) -> list[RecordingOut]:
-        return [RecordingOut.model_validate(r)
-                for r in self._json("GET", f"/v1/datasets/{dataset_id}/recordings")]
+        """Every recording of the dataset, in upload order, page after page (the
+        ``X-Next-Cursor`` header names the next page's ``cursor``)."""
+        out: list[RecordingOut] = []
+        params: dict[str, str] = {}
+        while True:
+            page = self.http.request("GET", f"/v1/datasets/{dataset_id}/recordings",
+                                     params=params)
+            out.extend(RecordingOut.model_validate(r) for r in page.json())
+            cursor = page.headers.get("x-next-cursor")
+            if not cursor:
+                return out
+            params = {"cursor": cursor}
 
     def recording(self, recording_id: str) -> RecordingOut:
         return RecordingOut.model_validate(self._json("GET", f"/v1/recordings/{recording_id}"))
@@ -200,6 +219,10 @@ class Client:
         twice is cancelling once."""
         return JobOut.model_validate(self._json("POST", f"/v1/jobs/{job_id}/cancel",
                                                 idempotent=True))
+
+    def delete_job(self, job_id: str) -> None:
+        """``DELETE /v1/jobs/{id}``: a finished job (409 while it runs)."""
+        self.http.request("DELETE", f"/v1/jobs/{job_id}", expect=(204,))
 
     def wait(self, job_id: str, *, poll_s: float = 1.0, timeout_s: float | None = None,
              on_progress: Callable[[JobOut], None] | None = None) -> JobOut:
@@ -243,6 +266,13 @@ class Client:
     def set_alias(self, name: str, alias: str, version: int) -> AliasOut:
         return AliasOut.model_validate(self._json("PUT", f"/v1/models/{name}/aliases/{alias}",
                                                   json={"version": version}))
+
+    def delete_alias(self, name: str, alias: str) -> None:
+        self.http.request("DELETE", f"/v1/models/{name}/aliases/{alias}", expect=(204,))
+
+    def delete_version(self, name: str, version: int) -> None:
+        """``DELETE …/versions/{version}`` (409 while an alias points at it)."""
+        self.http.request("DELETE", f"/v1/models/{name}/versions/{version}", expect=(204,))
 
     def download_bundle(self, name: str, version: int | str | None, out: str | Path, *,
                         progress: Progress | None = None) -> Path:

@@ -74,8 +74,8 @@ def test_every_error_status_answers_the_problem_schema(document):
 
 @pytest.mark.parametrize(("path", "schema", "fields"), [
     ("/v1/datasets/{dataset_id}/recordings", "RecordingUpload",
-     {"file", "group", "events", "topic", "time_column", "time_unit", "channel_map",
-      "resample"}),
+     {"file", "group", "events", "attributes", "sample_rate_hz", "topic", "time_column",
+      "time_unit", "channel_map", "resample"}),
     ("/v1/datasets/{dataset_id}/import", "ArchiveUpload", {"file"}),
     ("/v1/models/{name}/versions/{version}/detect", "DetectUpload",
      {"file", "events", "topic"}),
