@@ -90,8 +90,9 @@ MULTIPART_SCHEMAS: dict[str, dict[str, Any]] = {
             "attributes": {"type": "string", "description": "JSON object of scalars kept "
                                                            "with the recording",
                            "examples": ['{"operator": "anna"}']},
-            "sample_rate_hz": {"type": "number", "description": "the file's rate, when it "
-                                                               "has no time column"},
+            "sample_rate_hz": {"type": "string", "description": "the file's rate in Hz (a "
+                                                               "number), when it has no "
+                                                               "time column"},
             "topic": _TOPIC,
             "time_column": {"type": "string", "description": "CSV: the time column's name "
                                                             "(default `t`, or `timestamp`)"},
@@ -118,6 +119,28 @@ MULTIPART_SCHEMAS: dict[str, dict[str, Any]] = {
                        "events": _EVENTS, "topic": _TOPIC},
     },
 }
+
+
+def _blank_optional_fields(schema: dict[str, Any]) -> dict[str, Any]:
+    """Swagger UI's "Try it out" fills a form field with its example, or a sample of its
+    type ("string", 0, true) that it would then send: optional fields get an empty
+    example, so only what the user types is sent."""
+    required = set(schema.get("required", ()))
+    for name, prop in schema["properties"].items():
+        if name in required:
+            continue
+        if prop.get("type") == "string":
+            shown = prop.pop("examples", None)
+            if shown:
+                prop["description"] += f", e.g. `{shown[0]}`"
+            prop["example"] = ""
+        elif prop.get("type") == "boolean":
+            prop["example"] = None  # the select then starts on its blank choice
+    return schema
+
+
+for _schema in MULTIPART_SCHEMAS.values():
+    _blank_optional_fields(_schema)
 
 
 def operation_id(route: APIRoute) -> str:

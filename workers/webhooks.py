@@ -18,10 +18,16 @@ import threading
 
 import httpx
 
-from api.db import in_transaction, make_engine, make_sessionmaker
+from api.db import in_transaction, make_engine, make_sessionmaker, read_only
 from api.db.models import utcnow
 from api.settings import ServiceSettings
-from api.webhooks.service import SIGNATURE_HEADER, claim_due, record_attempt, signature
+from api.webhooks.service import (
+    SIGNATURE_HEADER,
+    any_due,
+    claim_due,
+    record_attempt,
+    signature,
+)
 from api.webhooks.targets import TargetRefused, check_resolved
 
 log = logging.getLogger("transient.webhooks")
@@ -44,6 +50,9 @@ class WebhookSender:
         """One pass: send every due delivery once; returns how many were attempted."""
         s = self.settings
         lease = s.webhook_timeout_s + LEASE_MARGIN_S
+        with read_only(self.sessions) as session:  # no write lock while nothing is due
+            if not any_due(session, utcnow()):
+                return 0
         claimed = in_transaction(self.sessions, lambda x: claim_due(x, utcnow(), lease))
         for delivery_id, attempt, url, payload, secret in claimed:
             outcome = self._send(delivery_id, attempt, url, payload.encode(), secret)

@@ -86,6 +86,12 @@ def backoff_s(attempts: int, settings: ServiceSettings) -> float:
                settings.webhook_retry_max_s)
 
 
+def any_due(session: Session, now: datetime) -> bool:
+    return session.scalar(select(WebhookDelivery.id).where(
+        WebhookDelivery.status == "pending", WebhookDelivery.next_attempt_at <= now)
+        .limit(1)) is not None
+
+
 def claim_due(session: Session, now: datetime, lease_s: float,
               limit: int = 20) -> list[tuple[str, int, str, str, str | None]]:
     """Due deliveries, each claimed for ``lease_s`` (another sender skips it meanwhile;
