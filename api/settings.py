@@ -44,7 +44,8 @@ class ServiceSettings(BaseSettings):
     broker_url: str | None = None
 
     max_upload_bytes: int = Field(GiB, gt=0)
-    max_multipart_parts: int = Field(8, gt=0)
+    # the recording upload form has 11 fields (file, group, events, attributes, ...)
+    max_multipart_parts: int = Field(16, gt=0)
     max_field_bytes: int = Field(MiB, gt=0)
     max_json_bytes: int = Field(MiB, gt=0)
     zip_max_members: int = Field(10_000, gt=0)

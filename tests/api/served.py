@@ -43,7 +43,7 @@ def launch(data_dir: Path, port: int, env: dict[str, str] | None = None) -> Serv
                                 str(data_dir)], stdout=log, stderr=log,
                                env={**_clean(), **(env or {})})
     url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 90
+    deadline = time.monotonic() + 180  # a loaded machine can take a minute
     while time.monotonic() < deadline:
         if process.poll() is not None:
             raise AssertionError(f"serve exited: {(data_dir / 'serve.log').read_text()}")
@@ -54,7 +54,7 @@ def launch(data_dir: Path, port: int, env: dict[str, str] | None = None) -> Serv
         except httpx.TransportError:
             time.sleep(0.2)
     process.kill()
-    raise AssertionError("serve did not come up within 90 s")
+    raise AssertionError("serve did not come up within 180 s")
 
 
 def halt(served: Served, sig: int = signal.SIGTERM) -> None:

@@ -8,6 +8,7 @@ downloaded) through a real ``transient serve``, recording every request the page
 from __future__ import annotations
 
 import re
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -20,7 +21,8 @@ import pytest
 from api.app import create_app
 from api.errors import PROBLEM_JSON
 from api.settings import ServiceSettings
-from tests.api.helpers import free_port, start, stop
+from tests.api.helpers import csv_bytes
+from tests.api.served import serving
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu",
@@ -107,9 +109,14 @@ def test_the_bundle_is_a_binary_response(document):
 
 def test_the_wheel_carries_the_vendored_assets(tmp_path):
     root = Path(__file__).resolve().parents[2]
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps",
-                    "--no-build-isolation", str(root), "-w", str(tmp_path)], check=True,
-                   capture_output=True, timeout=300)
+    had_build = (root / "build").exists()
+    try:
+        subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps",
+                        "--no-build-isolation", str(root), "-w", str(tmp_path)], check=True,
+                       capture_output=True, timeout=300)
+    finally:
+        if not had_build:  # setuptools builds in the source tree
+            shutil.rmtree(root / "build", ignore_errors=True)
     names = set(zipfile.ZipFile(next(tmp_path.glob("transient-*.whl"))).namelist())
     for asset in ("swagger-ui/swagger-ui-bundle.js", "swagger-ui/swagger-ui.css",
                   "swagger-ui/LICENSE", "redoc/redoc.standalone.js", "redoc/LICENSE"):
@@ -118,14 +125,14 @@ def test_the_wheel_carries_the_vendored_assets(tmp_path):
 
 # -- the pages, through a real service ------------------------------------------------------
 @pytest.fixture(scope="module")
-def served(tmp_path_factory):
-    data = tmp_path_factory.mktemp("served")
-    port = free_port()
-    process = start(data, port)
-    try:
-        yield f"http://127.0.0.1:{port}"
-    finally:
-        stop(process)
+def service_dir(tmp_path_factory):
+    with serving(tmp_path_factory.mktemp("served") / "svc") as served:
+        yield served.url, served.data_dir
+
+
+@pytest.fixture(scope="module")
+def served(service_dir) -> str:
+    return service_dir[0]
 
 
 def external_references(html: str, base: str) -> list[str]:
@@ -191,3 +198,42 @@ def test_redoc_renders_every_operation_offline(served):
     assert _outside(requested, served) == []
     # ReDoc's footer asks for its logo on its CDN; the page's CSP stops that in the browser
     assert all("Content Security Policy" in e and "cdn.redoc.ly" in e for e in errors), errors
+
+
+def test_swagger_try_it_out_authorizes_and_uploads(service_dir, tmp_path):
+    from playwright.sync_api import sync_playwright
+
+    url, data = service_dir
+    key = (data / "api-key").read_text().strip()
+    dataset = httpx.post(f"{url}/v1/datasets", json={"name": "from-swagger"},
+                         headers={"Authorization": f"Bearer {key}"}).json()
+    recording = tmp_path / "part01_rec1.csv"
+    recording.write_bytes(csv_bytes())
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page()
+            page.goto(url + "/docs")
+            page.wait_for_selector(".opblock", timeout=60_000)
+            page.click("button.authorize")
+            page.locator(".modal-ux input").first.fill(key)
+            page.locator(".modal-ux button.authorize").click()
+            page.locator(".modal-ux button.close-modal").click()
+            op = page.locator("#operations-datasets-upload_recording")
+            op.locator(".opblock-summary").click()
+            op.locator("button.try-out__btn").click()
+            op.locator("tr[data-param-name='dataset_id'] input").fill(dataset["id"])
+            op.locator("input[type=file]").set_input_files(str(recording))
+            body = op.locator(".opblock-section-request-body")
+            body.locator("input[type=text]").nth(0).fill("part01")  # group
+            body.locator("input[type=text]").nth(1).fill('[{"label": "snap", "index": 120}]')
+            op.locator("button.execute").click()
+            status = op.locator(".live-responses-table .response .response-col_status")
+            status.first.wait_for(timeout=60_000)
+            answered = status.first.inner_text().strip()
+        finally:
+            browser.close()
+    assert answered == "201"
+    listed = httpx.get(f"{url}/v1/datasets/{dataset['id']}/recordings",
+                       headers={"Authorization": f"Bearer {key}"}).json()
+    assert [(r["group"], r["events"][0]["index"]) for r in listed] == [("part01", 120)]

@@ -37,7 +37,7 @@ def test_settings_defaults_derive_everything_from_the_data_dir(clean_env, tmp_pa
     assert s.effective_database_url == f"sqlite:///{tmp_path.resolve()}/transient-data/transient.db"
     assert s.effective_artifacts_dir == tmp_path.resolve() / "transient-data" / "artifacts"
     assert s.is_sqlite and s.is_embedded and s.broker_url is None
-    assert (s.max_upload_bytes, s.max_multipart_parts, s.max_field_bytes) == (GiB, 8, MiB)
+    assert (s.max_upload_bytes, s.max_multipart_parts, s.max_field_bytes) == (GiB, 16, MiB)
     assert (s.zip_max_members, s.zip_max_ratio, s.zip_max_bytes) == (10_000, 200, 4 * GiB)
     assert s.max_running_jobs == 2
 
