@@ -164,12 +164,33 @@ def binary(media_type: str, description: str) -> dict[str, Any]:
             "content": {media_type: {"schema": {"type": "string", "format": "binary"}}}}
 
 
+#: an example problem of each status, as the service words them
+EXAMPLES: dict[int, dict[str, Any]] = {
+    400: {"title": "Malformed multipart body", "detail": "the body ended before the "
+                                                         "closing boundary"},
+    401: {"title": "Unauthorized",
+          "detail": "a valid API key is required: Authorization: Bearer <key>"},
+    404: {"title": "Not found", "detail": "no such dataset in this workspace"},
+    409: {"title": "Conflict", "detail": "the job is running; its result exists once it has "
+                                         "succeeded", "status_of_job": "running"},
+    413: {"title": "Payload too large", "detail": "the request body exceeds 1073741824 bytes"},
+    415: {"title": "Unsupported media type", "detail": "expected multipart/form-data"},
+    422: {"title": "Unprocessable content", "detail": "part03_rec2.csv, row 7, column Fz: "
+                                                      "'abc' is not a number",
+          "file": "part03_rec2.csv", "row": 7, "column": "Fz"},
+    429: {"title": "Too many requests", "detail": "slow down"},
+    503: {"title": "Service unavailable", "detail": "not ready: the database is away"},
+}
+
+
 def _problem_response(status: int, existing: dict[str, Any] | None) -> dict[str, Any]:
     description = (existing or {}).get("description")
     if not description or description in ("Additional Response", "Validation Error"):
         description = HTTPStatus(status).phrase
-    return {"description": description,
-            "content": {PROBLEM_JSON: {"schema": PROBLEM_REF}}}
+    media: dict[str, Any] = {"schema": PROBLEM_REF}
+    if status in EXAMPLES:
+        media["example"] = {"type": "about:blank", "status": status, **EXAMPLES[status]}
+    return {"description": description, "content": {PROBLEM_JSON: media}}
 
 
 def _typed_content(response: dict[str, Any]) -> None:

@@ -67,8 +67,10 @@ def test_every_error_status_answers_the_problem_schema(document):
     for path, method, op in operations(document):
         for code, response in op["responses"].items():
             if int(code) >= 400:
-                assert response["content"] == {PROBLEM_JSON: {"schema": {
-                    "$ref": "#/components/schemas/Problem"}}}, (method, path, code)
+                media = response["content"][PROBLEM_JSON]
+                assert list(response["content"]) == [PROBLEM_JSON], (method, path, code)
+                assert media["schema"] == {"$ref": "#/components/schemas/Problem"}
+                assert media["example"]["status"] == int(code), (method, path, code)
                 seen += 1
     assert seen > 50
     assert "HTTPValidationError" not in document["components"]["schemas"]
