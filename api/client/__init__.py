@@ -31,9 +31,9 @@ from api.models.schemas import AliasOut, DetectOut, ModelOut, VersionOut
 from api.webhooks.schemas import DeliveryOut, SecretOut
 
 from .folder import import_folder
-from .http import ApiError, Http, Progress, ProgressFile
+from .http import ApiError, CorruptDownload, Http, Progress, ProgressFile
 
-__all__ = ["FINAL", "ApiError", "Client", "default_key", "default_url"]
+__all__ = ["FINAL", "ApiError", "Client", "CorruptDownload", "default_key", "default_url"]
 
 #: a job in one of these statuses has ended
 FINAL = ("succeeded", "failed", "cancelled")

@@ -170,7 +170,7 @@ class Http:
         for attempt in range(self.retries + 1):
             try:
                 return self._download_once(path, out, partial, progress)
-            except (httpx.TransportError, _Corrupt):
+            except (httpx.TransportError, CorruptDownload):
                 partial.unlink(missing_ok=True)
                 if attempt == self.retries:
                     raise
@@ -194,10 +194,10 @@ class Http:
                         progress(count, total)
             etag = response.headers.get("etag", "").strip('"')
             if len(etag) == 64 and etag != digest.hexdigest():
-                raise _Corrupt(f"{path}: received bytes do not match the ETag")
+                raise CorruptDownload(f"{path}: received bytes do not match the ETag")
             partial.replace(out)
             return response.headers
 
 
-class _Corrupt(Exception):
+class CorruptDownload(OSError):
     """A download whose bytes do not match their ETag (retried, then raised)."""

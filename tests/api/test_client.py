@@ -13,7 +13,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 import httpx
 import pytest
 
-from api.client import ApiError, Client, default_key
+from api.client import ApiError, Client, CorruptDownload, default_key
 from api.client.folder import FolderError, batches, read_entries
 from api.jobs.service import eta_seconds
 from core.recordings import write_folder
@@ -104,7 +104,7 @@ def test_a_folder_that_cannot_be_sent_is_named(tmp_path, labels, message):
 def test_download_is_checked_against_the_etag_and_leaves_no_partial_file(tmp_path):
     with Flaky([(200, b"not the bytes", {"ETag": '"' + "0" * 64 + '"'})] * 4) as flaky, \
             Client(flaky.url, "k", retries=1, backoff_s=0.01) as client:
-        with pytest.raises(Exception, match="do not match the ETag"):
+        with pytest.raises(CorruptDownload, match="do not match the ETag"):
             client.download_bundle("m", 1, tmp_path / "m.zip")
     assert flaky.requests == 2 and list(tmp_path.iterdir()) == []
 
@@ -221,13 +221,21 @@ def test_eta_from_the_done_units(stage, eta):
     assert eta_seconds(stage, NOW) == eta
 
 
-def test_a_running_job_reports_its_eta(served, tiny_snap, tmp_path):
+@pytest.fixture(scope="module")
+def trained(served, tiny_snap, tmp_path_factory):
+    """A quick job run to its end on the service: (every view polled, the folder)."""
+    folder = write_folder(tiny_snap.recordings, tmp_path_factory.mktemp("trained") / "d")
     with Client(served.url, served.key) as client:
-        dataset = client.create_dataset("eta")
-        client.import_folder(dataset.id, write_folder(tiny_snap.recordings, tmp_path / "d"))
-        job = client.submit_job(dataset.id, "snap", profile="quick")
+        dataset = client.create_dataset("trained")
+        client.import_folder(dataset.id, folder)
+        job = client.submit_job(dataset.id, "snap", profile="quick", model_name="tiny")
         views = []
         client.wait(job.id, poll_s=0.3, on_progress=views.append)
+    return views, folder
+
+
+def test_a_running_job_reports_its_eta(trained):
+    views, _ = trained
     running = [v.progress for v in views if v.status == "running"]
     assert any(p.eta_s is not None and p.eta_s >= 0 for p in running), running
     assert all(p.eta_s is None for p in running if p.done == 0)
@@ -249,3 +257,23 @@ def test_the_client_reads_what_the_openapi_document_says(served):
     assert used <= paths
     assert json.loads(json.dumps(doc["components"]["schemas"]["JobOut"]))["properties"][
         "notify_url"]
+
+
+def test_models_aliases_bundles_and_detection(served, trained, tmp_path):
+    views, folder = trained
+    entry = read_entries(folder)[-1]
+    with Client(served.url, served.key) as client:
+        result = client.job_result(views[-1].id)
+        assert result["model"] == {"name": "tiny", "version": 1}
+        assert [m.name for m in client.models()] == ["tiny"]
+        assert [v.version for v in client.versions("tiny")] == [1]
+        assert client.set_alias("tiny", "production", 1).version == 1
+        assert client.version("tiny", "production").aliases == ["production"]
+        by_alias = client.download_bundle("tiny", "production", tmp_path / "a.zip")
+        newest = client.download_bundle("tiny", None, tmp_path / "b.zip")
+        assert by_alias.read_bytes() == newest.read_bytes()
+        found = client.detect("tiny", 1, folder / entry["file"], events=entry["events"])
+        assert found.samples > 0 and found.stream is not None
+        with pytest.raises(ApiError) as unknown:
+            client.download_bundle("tiny", "staging", tmp_path / "c.zip")
+        assert unknown.value.status == 404 and not (tmp_path / "c.zip").exists()
