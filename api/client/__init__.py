@@ -25,7 +25,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from api.datasets.schemas import DatasetOut, ImportOut, RecordingOut
+from api.datasets.schemas import (
+    DatasetOut,
+    ImportOut,
+    RecordingOut,
+    SamplesOut,
+    SuggestionsOut,
+)
 from api.jobs.schemas import JobOut
 from api.models.schemas import AliasOut, DetectOut, ModelOut, VersionOut
 from api.webhooks.schemas import DeliveryOut, SecretOut
@@ -189,6 +195,25 @@ class Client:
         body = {k: v for k, v in (("group", group), ("events", events)) if v is not None}
         return RecordingOut.model_validate(self._json(
             "PATCH", f"/v1/recordings/{recording_id}", json=body))
+
+    def recording_data(self, recording_id: str, *, start: int = 0, stop: int | None = None,
+                       max_points: int = 4000, channels: list[str] | None = None,
+                       ) -> SamplesOut:
+        """Samples of ``[start, stop)`` for a viewer (min/max per bucket beyond
+        ``max_points``)."""
+        params: dict[str, Any] = {"start": start, "max_points": max_points}
+        if stop is not None:
+            params["stop"] = stop
+        if channels:
+            params["channels"] = ",".join(channels)
+        return SamplesOut.model_validate(self._json(
+            "GET", f"/v1/recordings/{recording_id}/data", params=params))
+
+    def suggestions(self, recording_id: str, label: str, limit: int = 10) -> SuggestionsOut:
+        """Suggested event indices of ``label`` (change points), strongest first."""
+        return SuggestionsOut.model_validate(self._json(
+            "GET", f"/v1/recordings/{recording_id}/suggestions",
+            params={"label": label, "limit": limit}))
 
     def delete_recording(self, recording_id: str) -> None:
         self.http.request("DELETE", f"/v1/recordings/{recording_id}", expect=(204,))

@@ -277,3 +277,18 @@ def test_models_aliases_bundles_and_detection(served, trained, tmp_path):
         with pytest.raises(ApiError) as unknown:
             client.download_bundle("tiny", "staging", tmp_path / "c.zip")
         assert unknown.value.status == 404 and not (tmp_path / "c.zip").exists()
+
+
+def test_viewer_samples_and_suggestions(served, trained):
+    views, _ = trained
+    with Client(served.url, served.key) as client:
+        recording = client.recordings(views[-1].dataset_id)[0]
+        whole = client.recording_data(recording.id, max_points=100)
+        assert (whole.mode, whole.stop, len(whole.values)) == (
+            "minmax", recording.n_samples, len(recording.channels))
+        part = client.recording_data(recording.id, start=10, stop=60,
+                                     channels=recording.channels[:1])
+        assert (part.mode, part.x[0], len(part.x), part.channels) == (
+            "full", 10, 50, recording.channels[:1])
+        found = client.suggestions(recording.id, "other", limit=3)
+        assert found.label == "other" and 1 <= len(found.suggestions) <= 3
