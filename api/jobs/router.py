@@ -10,6 +10,7 @@ from fastapi.responses import HTMLResponse
 
 from api import deps
 from api.datasets.router import PROBLEM
+from api.webhooks.service import checked_notify_url
 
 from . import repository, service
 from .schemas import JobCreate, JobOut
@@ -47,6 +48,7 @@ def cancel_and_revoke(request: Request, db, job):
 def submit_job(body: JobCreate, request: Request, response: Response,
                ws: deps.CurrentWorkspace, db: deps.DbSession, store: deps.Store):
     """Submit a search; 202 with the job (``queued`` or ``running``) and its Location."""
+    checked_notify_url(body.notify_url, ws, request.app.state.settings)
     job = submit_and_dispatch(request, db, store, ws.id, body)
     response.headers["Location"] = f"/v1/jobs/{job.id}"
     return service.views(db, [job])[0]
@@ -74,7 +76,8 @@ def cancel_job(job_id: str, request: Request, ws: deps.CurrentWorkspace, db: dep
 
 
 @router.get("/jobs/{job_id}/results", responses={**ERRORS, 200: {
-    "content": {"application/json": {}}, "description": "the job result (SPEC §5)"}})
+    "content": {"application/json": {"schema": {"type": "object", "title": "JobResult"}}},
+    "description": "the job result (SPEC §5): stages, split, warnings, selected, model"}})
 def job_results(job_id: str, ws: deps.CurrentWorkspace, db: deps.DbSession,
                 store: deps.Store) -> Response:
     """The job result: ``stages`` tables, ``selected`` and ``timings`` (409 until it has

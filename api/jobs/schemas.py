@@ -27,18 +27,27 @@ class JobCreate(BaseModel):
     seed: int = Field(default=0, ge=0, le=2**32 - 1)
     settings: dict[str, Any] = Field(default_factory=dict)
     stage_settings: dict[str, Any] = Field(default_factory=dict)
+    notify_url: str | None = Field(default=None, min_length=1, max_length=2048, description=(
+        "POST {job_id, status, model} there when the job ends, signed with the "
+        "workspace's webhook secret (X-Transient-Signature)"))
 
 
 class Progress(BaseModel):
     """Where the job is: the current ``stage`` (number ``stage_number`` of ``stages``) and
     how many of its units are ``done`` out of ``total``. Later stages are built from the
-    earlier ones' results, so the job's total is known only at the end."""
+    earlier ones' results, so the job's total is known only at the end.
+
+    ``eta_s`` estimates the seconds until the current stage's units are all done: the
+    units still to run × the mean run time of its done units ÷ how many ran at once so far
+    (their summed run time over the stage's wall time since its first unit started, at
+    least 1). It is null until one of the stage's units is done, and once the job ends."""
 
     stage: str
     stage_number: int
     stages: int
     done: int
     total: int
+    eta_s: float | None = None
 
 
 class UnitCounts(BaseModel):
@@ -67,4 +76,5 @@ class JobOut(BaseModel):
     units: UnitCounts
     timings: Timings
     error: str | None
+    notify_url: str | None = None
     links: dict[str, str]
