@@ -16,8 +16,10 @@ from core.recordings import write_folder
 from tests.api.served import serving
 
 GENERATOR = str(Path(sys.executable).with_name("openapi-python-client"))
-#: no formatter hooks (they would need ruff on PATH); the bundle is a file (application/zip)
-CONFIG = "post_hooks: []\ncontent_type_overrides:\n  application/zip: application/octet-stream\n"
+#: no formatter hooks (they would need ruff on PATH); the bundle (application/zip) and the
+#: plot (image/png) are files to the generator
+CONFIG = ("post_hooks: []\ncontent_type_overrides:\n  application/zip: application/octet-stream\n"
+          "  image/png: application/octet-stream\n")
 
 
 def generate(url: str, where: Path) -> object:

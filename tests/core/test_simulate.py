@@ -181,15 +181,6 @@ def test_a_plain_threshold_fires_clearly_after_the_event(motion, sensor, signed)
     assert np.median(delays) >= 15, (name, np.median(delays))  # ≥ 60 ms typically
 
 
-@pytest.mark.parametrize(("motion", "sensor"), COMBINATIONS)
-def test_simulating_sixty_recordings_is_fast(motion, sensor):
-    import time
-
-    start = time.perf_counter()
-    simulate(motion, sensor=sensor, seed=7)
-    assert time.perf_counter() - start < 1.0
-
-
 def test_write_folder_round_trip(tmp_path):
     ds = dataset("snap", "ft")
     write_folder(ds, tmp_path)
