@@ -22,9 +22,29 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--sensor",
-        choices=("ft", "joints"),
+        choices=("ft", "joints", "ft+joints"),
         default="ft",
-        help="ft: Fx..Tz at the wrist sensor; joints: 7 joint torques (noisier)",
+        help="ft: Fx..Tz of the sensor beneath the fixture; joints: 7 joint torques tau1..tau7 "
+        "(noisier, slower approach); ft+joints: 13 channels Fx..Tz, tau1..tau7 of the same "
+        "motion",
+    )
+    p.add_argument(
+        "--difficulty",
+        choices=("default", "hard"),
+        default="default",
+        help="hard: datasheet sensor noise and drift, wider part-to-part stiffness and "
+        "friction, longer approaches, a decoy contact before the event in about a third of "
+        "the recordings, labels within ±2 samples of the model instant; joints: the snap as "
+        "a 1-2 sample step of 3-21x the noise on two joints, per-part posture and gravity, "
+        "friction, servo ripple, drift",
+    )
+    p.add_argument(
+        "--long-log",
+        action="store_true",
+        help="each recording a continuous log of at most 10 s holding as many whole cycles "
+        "(approach, event, stop, retract, idle) as fit, one event per cycle: ~11 snap / 8 "
+        "slide events per recording with ft (hard: 5-6), ~3 with joints (hard: 2); e.g. "
+        "--per-part 15: 180 logs, ~1,950 snap events",
     )
     p.set_defaults(handler=run)
 
@@ -38,11 +58,13 @@ def run(args: argparse.Namespace) -> int:
     if args.parts < 2 or args.per_part < 1:
         raise UserError("need --parts ≥ 2 (the split is by part) and --per-part ≥ 1")
     dataset = simulate(
-        args.motion, parts=args.parts, per_part=args.per_part, seed=args.seed, sensor=args.sensor
+        args.motion, parts=args.parts, per_part=args.per_part, seed=args.seed,
+        sensor=args.sensor, difficulty=args.difficulty, long_log=args.long_log,
     )
     write_folder(dataset.recordings, args.out)
+    events = sum(len(r.events) for r in dataset)
     Console(stderr=True).print(
-        f"wrote {len(dataset)} recordings of {len(dataset.groups)} parts "
+        f"wrote {len(dataset)} recordings of {len(dataset.groups)} parts, {events} events "
         f"({', '.join(dataset.channels)} at {dataset.sample_rate_hz:g} Hz, "
         f"event '{args.motion}') to {args.out}"
     )

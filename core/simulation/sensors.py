@@ -7,6 +7,8 @@ Units: N, N·m, s.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from .common import FS, OVERSAMPLE, Contact, coloured_noise, oscillator, sample, uniform
@@ -43,6 +45,53 @@ RIPPLE = np.array([0.05, 0.05, 0.04, 0.04, 0.02, 0.02, 0.01])  # N·m, harmonic-
 GEAR = 100.0
 GRAVITY = np.array([0.0, -6.0, 1.2, -2.5, 0.3, -0.4, 0.0])  # N·m, gravity load in this pose
 JOINT_NOISE = np.array([0.03, 0.03, 0.025, 0.025, 0.015, 0.015, 0.01])  # N·m
+JOINT_BIAS, JOINT_DRIFT = 0.02, 0.01  # N·m offsets (std), N·m/s drift slope (std)
+
+# difficulty "hard": an ATI Mini45-class sensor at its datasheet noise (~0.06 N in Fx/Fy,
+# ~0.09 N in Fz, ~1 mN·m in the torques) with twice the drift of the lab sensor
+FT_NOISE_HARD = np.array([0.06, 0.06, 0.09, 1.2e-3, 1.2e-3, 1.0e-3])
+FT_DRIFT_HARD = 2 * FT_DRIFT
+
+
+@dataclass(frozen=True)
+class Arm:
+    """The arm as a joint-torque sensor: posture, gravity load and the servo's imperfections.
+
+    ``pose`` (rad) and ``gravity`` (N·m) hold for one part's fixture placement; the rest
+    describe the robot. The default is K's arm, in one nominal posture."""
+
+    pose: np.ndarray = field(default_factory=lambda: ARM_POSE)
+    gravity: np.ndarray = field(default_factory=lambda: GRAVITY)
+    mode_hz: np.ndarray = field(default_factory=lambda: ARM_MODE_HZ)
+    damping: float = ARM_DAMPING
+    coulomb: np.ndarray = field(default_factory=lambda: COULOMB)
+    ripple: np.ndarray = field(default_factory=lambda: RIPPLE)
+    noise: np.ndarray = field(default_factory=lambda: JOINT_NOISE)
+    bias: float = JOINT_BIAS
+    drift: float = JOINT_DRIFT
+
+
+# difficulty "hard": the torque estimate from the motor currents of a lighter arm whose
+# servo passes a step within 1–2 samples (fast, well damped loops), at real joint-torque
+# noise, with stronger harmonic-drive ripple and friction; per part, the fixture sits
+# elsewhere in the workspace, so posture (±0.12 rad per joint) and gravity load differ
+HARD_POSE_SPREAD = 0.12  # rad
+HARD_GRAVITY_SPREAD = np.array([0.5, 3.0, 1.0, 2.0, 0.4, 0.4, 0.1])  # N·m, std per part
+
+
+def hard_arm(rng: np.random.Generator) -> Arm:
+    """One part's arm for difficulty ``"hard"`` (its posture and gravity load)."""
+    return Arm(
+        pose=ARM_POSE + rng.normal(0.0, HARD_POSE_SPREAD, 7),
+        gravity=GRAVITY + rng.normal(0.0, HARD_GRAVITY_SPREAD),
+        mode_hz=ARM_MODE_HZ * 5.0,
+        damping=0.6,
+        coulomb=COULOMB * 1.5,
+        ripple=RIPPLE * 3.0,
+        noise=JOINT_NOISE * 3.0,
+        bias=0.1,
+        drift=0.04,
+    )
 
 
 def offsets_drift_noise(rng: np.random.Generator, n: int, bias: np.ndarray,
@@ -55,13 +104,15 @@ def offsets_drift_noise(rng: np.random.Generator, n: int, bias: np.ndarray,
     return rng.normal(0.0, bias) + rng.normal(0.0, drift) * t + walk + white
 
 
-def ft_reading(contact: Contact, rng: np.random.Generator) -> np.ndarray:
+def ft_reading(contact: Contact, rng: np.random.Generator, noise: np.ndarray = FT_NOISE,
+               drift: np.ndarray = FT_DRIFT) -> np.ndarray:
     """The 6 channels (Fx, Fy, Fz in N; Tx, Ty, Tz in N·m) of the sensor beneath the fixture.
 
     The torques are those of the contact force about the sensor origin, T = M + r × F, with
     r the contact point relative to the sensor (the box top ``BOX_HEIGHT`` above it, the box
     placed within a few mm of the sensor axis). Each component passes through its fixture
-    mode, so the sudden release rings down over ~0.1 s.
+    mode, so the sudden release rings down over ~0.1 s. ``noise`` (white, per sample) and
+    ``drift`` (slope std per second) per channel.
     """
     box = np.array([rng.normal(0.0, 2e-3), rng.normal(0.0, 2e-3), -BOX_HEIGHT])
     r = contact.point + box
@@ -73,7 +124,7 @@ def ft_reading(contact: Contact, rng: np.random.Generator) -> np.ndarray:
         [oscillator(wrench[:, c], freqs[c], damping[c]) for c in range(6)]
     )
     y = sample(measured)
-    out = y + offsets_drift_noise(rng, len(y), FT_BIAS, FT_DRIFT, FT_NOISE)
+    out = y + offsets_drift_noise(rng, len(y), FT_BIAS, drift, noise)
     out[:, 4] += GRAVITY_TORQUE * uniform(rng, 0.6, 1.4)
     return out
 
@@ -103,12 +154,13 @@ def jacobian(q: np.ndarray) -> np.ndarray:
     return np.vstack([np.cross(z, tcp - positions).T, z.T])
 
 
-def perturbed_jacobian(rng: np.random.Generator) -> np.ndarray:
-    """The Jacobian in this recording's pose: the nominal pose within ~1° per joint."""
-    return jacobian(ARM_POSE + rng.normal(0.0, POSE_SPREAD, 7))
+def perturbed_jacobian(rng: np.random.Generator, pose: np.ndarray = ARM_POSE) -> np.ndarray:
+    """The Jacobian in this recording's pose: ``pose`` within ~1° per joint."""
+    return jacobian(pose + rng.normal(0.0, POSE_SPREAD, 7))
 
 
-def joint_reading(contact: Contact, rng: np.random.Generator) -> np.ndarray:
+def joint_reading(contact: Contact, rng: np.random.Generator, arm: Arm | None = None
+                  ) -> np.ndarray:
     """The 7 joint torques (N·m) while the tool applies the contact wrench (K).
 
     τ = g(q) + H·(Jᵀ·w + τ_f): the wrench w the robot applies at the tool centre point (the
@@ -119,9 +171,10 @@ def joint_reading(contact: Contact, rng: np.random.Generator) -> np.ndarray:
     on the joint velocities q̇ = J⁺·v, with low-frequency fluctuations (lubrication, load),
     largest on the joints that barely move and sit in their stiction band; harmonic-drive
     ripple periodic in the joint angle; white noise. The friction makes these channels much
-    noisier than the force/torque sensor (K).
+    noisier than the force/torque sensor (K). ``arm``: posture and servo (default: K's).
     """
-    jac = perturbed_jacobian(rng)
+    arm = Arm() if arm is None else arm
+    jac = perturbed_jacobian(rng, arm.pose)
     force = contact.force @ FEATURE_TO_BASE.T
     about_tcp = contact.moment + np.cross(contact.lever_tool, contact.force)
     wrench = np.column_stack([force, about_tcp @ FEATURE_TO_BASE.T])
@@ -131,22 +184,22 @@ def joint_reading(contact: Contact, rng: np.random.Generator) -> np.ndarray:
     twist = np.column_stack([contact.velocity @ FEATURE_TO_BASE.T, np.zeros((n, 3))])
     qdot = twist @ np.linalg.pinv(jac).T
     angle = np.cumsum(qdot, axis=0) * (1.0 / (FS * OVERSAMPLE))
-    coulomb = COULOMB * rng.uniform(0.8, 1.2, 7)
+    coulomb = arm.coulomb * rng.uniform(0.8, 1.2, 7)
     sliding = np.tanh(qdot / STRIBECK_VELOCITY)
     spread = coulomb * (FRICTION_NOISE[0] + FRICTION_NOISE[1] * (1 - np.abs(sliding)))
     fluctuation = coloured_noise(rng, n, 1.0, FRICTION_NOISE_HZ, channels=7) * spread
     friction = coulomb * sliding + VISCOUS * qdot + fluctuation
     phase = rng.uniform(0, 2 * np.pi, (2, 7))
-    ripple = RIPPLE * (np.sin(2 * GEAR * angle + phase[0]) + 0.5 * np.sin(
+    ripple = arm.ripple * (np.sin(2 * GEAR * angle + phase[0]) + 0.5 * np.sin(
         4 * GEAR * angle + phase[1]))
     # the servo delivers load + friction + ripple through the arm's own modes
-    freqs = ARM_MODE_HZ * rng.uniform(0.95, 1.05, 7)
-    damping = ARM_DAMPING * rng.uniform(0.9, 1.1, 7)
+    freqs = arm.mode_hz * rng.uniform(0.95, 1.05, 7)
+    damping = arm.damping * rng.uniform(0.9, 1.1, 7)
     internal = load + friction + ripple
     tau = np.column_stack([oscillator(internal[:, j], freqs[j], damping[j]) for j in range(7)])
-    gravity = GRAVITY + rng.normal(0.0, 0.15, 7) + np.outer(contact.travel,
+    gravity = arm.gravity + rng.normal(0.0, 0.15, 7) + np.outer(contact.travel,
                                                              rng.normal(0.0, 20.0, 7))
     y = sample(tau + gravity)
     return y + offsets_drift_noise(
-        rng, len(y), np.full(7, 0.02), np.full(7, 0.01), JOINT_NOISE
+        rng, len(y), np.full(7, arm.bias), np.full(7, arm.drift), arm.noise
     )

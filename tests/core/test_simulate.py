@@ -203,3 +203,200 @@ def test_write_folder_round_trip(tmp_path):
         assert b.name.removesuffix(".csv") == a.name and b.group == a.group
         assert b.events == a.events
         np.testing.assert_array_equal(b.data, a.data)
+
+
+# --- difficulty "hard", long logs, the 13-channel set ------------------------------------
+
+HARD_COMBINATIONS = [*COMBINATIONS, ("snap", "ft+joints")]
+# sha256 of simulate(motion, sensor=sensor, seed=0) (names, float64 data, events) computed on
+# main before the hard mode existed: the default data must never change
+DEFAULT_SHA256 = {
+    ("snap", "ft"): "60fc82cef751bc87f1c642a4f0f6bc0c67d0fc049bd9a02aecdb61e1be598449",
+    ("snap", "joints"): "7f86032582a5a432367d9cc0e23a311a124b5eeb53a4f16c7301ca7c61d2efdd",
+    ("slide", "ft"): "06a7a68685653445a66666f92cf8181ac62748982debf51c776d81cf48baaa9f",
+    ("slide", "joints"): "6a695354a7e21bb374c414e43cab1c91716f8031c031462373bf365fcfe49460",
+}
+
+
+@cache
+def hard(motion: str, sensor: str, seed: int = 0, long_log: bool = False, parts: int = 12):
+    return simulate(motion, sensor=sensor, seed=seed, difficulty="hard", long_log=long_log,
+                    parts=parts)
+
+
+def digest(ds) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for rec in ds:
+        h.update(rec.name.encode())
+        h.update(np.ascontiguousarray(rec.data, dtype="<f8").tobytes())
+        for e in rec.events:
+            h.update(f"{e.label}:{e.index};".encode())
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize(("motion", "sensor"), COMBINATIONS)
+def test_the_default_data_is_unchanged(motion, sensor):
+    assert digest(dataset(motion, sensor)) == DEFAULT_SHA256[(motion, sensor)]
+    explicit = simulate(motion, sensor=sensor, seed=0, difficulty="default", long_log=False)
+    assert digest(explicit) == DEFAULT_SHA256[(motion, sensor)]
+
+
+@pytest.mark.parametrize(("motion", "sensor"), HARD_COMBINATIONS)
+def test_hard_data_is_deterministic_and_differs_from_the_default(motion, sensor):
+    a = hard(motion, sensor)
+    b = simulate(motion, sensor=sensor, seed=0, difficulty="hard")
+    assert digest(a) == digest(b)
+    assert digest(hard(motion, sensor, seed=1)) != digest(a)
+    assert a.name == f"simulated-{motion}-{sensor}-seed0-hard"
+    assert len(a) == 60 and a.groups == tuple(f"part{p:02d}" for p in range(1, 13))
+    for rec in a:
+        (e,) = rec.events
+        assert e.label == motion and 0.3 <= e.index / FS and (rec.n_samples - e.index) / FS >= 0.3
+
+
+def test_bad_difficulty_is_refused():
+    with pytest.raises(ValueError, match="difficulty"):
+        simulate(difficulty="extreme")
+
+
+@pytest.mark.parametrize("motion", ["snap", "slide"])
+def test_hard_recordings_have_longer_approaches(motion):
+    default = np.median([event(r) for r in dataset(motion, "ft")])
+    assert np.median([event(r) for r in hard(motion, "ft")]) >= 1.5 * default
+
+
+def hard_cycles(motion: str, sensor: str = "ft"):
+    """The model's view of each hard recording: (recording, cycle) with the decoy drawn and
+    the model instant, computed through the simulator's own steps."""
+    from core.simulation import dataset as sim
+
+    protocol = "joints" if sensor == "joints" else "ft"
+    out = []
+    for p in range(1, 13):
+        params, _ = sim.part(motion, 0, p, True)
+        for r in range(1, 6):
+            (cycle,), _, _ = sim.recording_cycles(motion, params, protocol, 0, p, r, True, False)
+            out.append(cycle)
+    return list(zip(hard(motion, sensor), out, strict=True))
+
+
+@pytest.mark.parametrize(("motion", "sensor"), [("snap", "ft"), ("slide", "ft"),
+                                                ("snap", "joints")])
+def test_a_third_of_hard_recordings_hold_a_decoy_before_the_event(motion, sensor):
+    pairs = hard_cycles(motion, sensor)
+    decoys = [(rec, c) for rec, c in pairs if c.decoy is not None]
+    assert 0.2 <= len(decoys) / len(pairs) <= 0.47
+    for rec, c in decoys:
+        end = c.decoy.start + c.decoy.build + c.decoy.release
+        assert 0.1 <= c.decoy.start and end <= c.model_index / FS - 0.15, rec.name
+
+
+@pytest.mark.parametrize("motion", ["snap", "slide"])
+def test_hard_labels_are_within_two_samples_of_the_model_instant(motion):
+    offsets = np.array([event(rec) - c.model_index for rec, c in hard_cycles(motion)])
+    assert np.abs(offsets).max() <= 2
+    assert len(set(offsets.tolist())) == 5  # every offset in -2..2 occurs
+    assert (offsets == 0).mean() < 0.5
+
+
+def best_step_hits(ds, tol: int = 3) -> int:
+    """The hits of the best plain threshold on one channel's sample-to-sample change |Δx|
+    (the transient detector with no learning): it fires at the first change ≥ θ; a hit when
+    that is within ±``tol`` samples of the label, else (earlier) a false alarm or (none) a
+    miss. The best channel and θ over all recordings."""
+    best = 0
+    for c in range(len(ds.channels)):
+        pre, win = [], []
+        for rec in ds:
+            d, e = np.abs(np.diff(rec.data[:, c])), event(rec)  # d[k]: change into sample k+1
+            pre.append(d[: e - tol - 1].max())
+            win.append(d[e - tol - 1 : e + tol].max())
+        pre, win = np.array(pre), np.array(win)
+        best = max(best, max(int(((pre < th) & (th <= win)).sum()) for th in win))
+    return best
+
+
+@pytest.mark.parametrize(("motion", "sensor"), [("snap", "ft"), ("slide", "ft"),
+                                                ("snap", "joints")])
+def test_hard_data_defeats_a_plain_threshold_that_the_default_data_does_not(motion, sensor):
+    """On default data the best step threshold finds nearly every event with no false
+    alarm; on hard data decoys, noise and weak parts cost it ≥ 15 % of the events."""
+    default = best_step_hits(dataset(motion, sensor))
+    assert default >= 0.93 * 60
+    assert best_step_hits(hard(motion, sensor)) <= 0.85 * 60
+
+
+def test_hard_joint_snap_is_a_short_step_of_3_to_21_times_the_noise_on_two_joints():
+    """The noise-free joint torques (the simulator's own sensor model without its white
+    noise) step within 1–2 samples at the snap; on the two most-stepped joints the step is
+    typically 3–21 × the joint's noise."""
+    from core.simulation import dataset as sim
+    from core.simulation import sensors
+
+    ratios = []
+    for p in (1, 4, 7, 10):
+        params, arm = sim.part("snap", 0, p, True)
+        quiet = sensors.Arm(**{**arm.__dict__, "noise": np.zeros(7), "bias": 0.0, "drift": 0.0})
+        for r in (1, 3, 5):
+            (c,), contact, rngs = sim.recording_cycles("snap", params, "joints", 0, p, r, True,
+                                                       False)
+            tau = sensors.joint_reading(contact, rngs[2], quiet)
+            e = c.model_index
+            step = np.abs(tau[e + 2] - tau[e - 1])  # the release spans samples e, e + 1
+            j = int(np.argmax(step))
+            assert abs(tau[e + 5, j] - tau[e + 2, j]) < 0.3 * step[j]  # and is over
+            ratios.append(np.sort(step / arm.noise)[-2:])
+    ratios = np.array(ratios)
+    assert 2.0 <= np.median(ratios[:, 0]) and np.median(ratios[:, 1]) <= 21.0
+    assert ratios.max() <= 40.0 and np.median(ratios[:, 0]) >= 3.0
+
+
+def test_hard_parts_differ_in_posture_and_gravity():
+    from core.simulation import dataset as sim
+
+    gravity = np.array([sim.part("snap", 0, p, True)[1].gravity for p in range(1, 13)])
+    assert np.ptp(gravity, axis=0).max() >= 4.0  # N·m between parts on some joint
+    means = np.array([rec.data[:25].mean(axis=0) for rec in hard("snap", "joints")])
+    assert np.ptp(means, axis=0).max() >= 4.0
+
+
+def test_ft_plus_joints_holds_the_ft_channels_and_seven_joint_torques():
+    for difficulty in ("default", "hard"):
+        both = simulate("snap", sensor="ft+joints", difficulty=difficulty, parts=3, per_part=2)
+        ft = simulate("snap", sensor="ft", difficulty=difficulty, parts=3, per_part=2)
+        assert both.channels == FT + JOINTS
+        for a, b in zip(both, ft, strict=True):
+            np.testing.assert_array_equal(a.data[:, :6], b.data)
+            assert a.events == b.events
+            assert np.ptp(a.data[:, 6:], axis=0).max() > 0.5  # N·m: the joints see the push
+
+
+@pytest.mark.parametrize(("sensor", "difficulty", "low", "high"),
+                         [("ft", "default", 10, 12), ("ft", "hard", 4, 8),
+                          ("joints", "default", 2, 4)])
+def test_long_logs_hold_many_cycles(sensor, difficulty, low, high):
+    ds = simulate("snap", sensor=sensor, difficulty=difficulty, long_log=True, parts=2,
+                  per_part=3)
+    again = simulate("snap", sensor=sensor, difficulty=difficulty, long_log=True, parts=2,
+                     per_part=3)
+    assert digest(ds) == digest(again) and ds.name.endswith("-longlog")
+    for rec in ds:
+        idx = [e.index for e in rec.events]
+        assert low <= len(idx) <= high, (rec.name, len(idx))
+        # at most 10 s; the next cycle (~0.9 s with ft, ~3.3 s with joints) would not fit
+        assert (8.0 if sensor == "ft" else 6.0) <= rec.n_samples / FS <= 10.0
+        assert idx == sorted(idx) and min(np.diff(idx)) >= 0.5 * FS
+        assert idx[0] / FS >= 0.3 and (rec.n_samples - idx[-1]) / FS >= 0.3
+        if sensor == "ft" and difficulty == "default":  # the snap: Fz collapses at each label
+            fz = rec.data[:, FT.index("Fz")]
+            for e in idx:
+                assert fz[e + 1 : e + 6].min() - fz[e - 1] < -1.0, (rec.name, e)
+
+
+def test_a_long_log_dataset_of_180_recordings_holds_about_2000_events():
+    """The size issue 16 measured on: 12 parts × 15 logs ≈ 2,000 snap events (counted on
+    the first 2 parts: 30 logs)."""
+    ds = simulate("snap", parts=2, per_part=15, long_log=True)
+    assert 1800 <= 6 * sum(len(r.events) for r in ds) <= 2300
