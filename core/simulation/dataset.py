@@ -186,7 +186,7 @@ def simulate(
     ``difficulty="hard"``: a harder, more realistic set (see ``core.simulation.hard``):
     sensor noise at datasheet level (F/T: ~0.06 N Fx/Fy, ~0.09 N Fz, ~1 mN·m, twice the
     drift; joints: a servo passing the snap as a 1–2 sample step of 3–21× the noise on two
-    joints, 3× the default noise, stronger ripple and friction, per-part posture and
+    joints, 3.5× the default noise, stronger ripple and friction, per-part posture and
     gravity), wider part-to-part stiffness and friction, longer approaches, a decoy
     contact (a build-up and release or a tap of the event's own size, at a random earlier
     time) in about a third of the recordings, and the label within ±2 samples of the model

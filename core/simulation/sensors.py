@@ -88,7 +88,7 @@ def hard_arm(rng: np.random.Generator) -> Arm:
         damping=0.6,
         coulomb=COULOMB * 1.5,
         ripple=RIPPLE * 3.0,
-        noise=JOINT_NOISE * 3.0,
+        noise=JOINT_NOISE * 3.5,
         bias=0.1,
         drift=0.04,
     )

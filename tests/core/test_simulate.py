@@ -348,9 +348,9 @@ def test_hard_joint_snap_is_a_short_step_of_3_to_21_times_the_noise_on_two_joint
             j = int(np.argmax(step))
             assert abs(tau[e + 5, j] - tau[e + 2, j]) < 0.3 * step[j]  # and is over
             ratios.append(np.sort(step / arm.noise)[-2:])
-    ratios = np.array(ratios)
-    assert 2.0 <= np.median(ratios[:, 0]) and np.median(ratios[:, 1]) <= 21.0
-    assert ratios.max() <= 40.0 and np.median(ratios[:, 0]) >= 3.0
+    second, first = np.array(ratios).T
+    assert second.min() >= 3.0 and np.percentile(first, 90) <= 21.0
+    assert np.median(first) >= 6.0 and first.max() <= 30.0
 
 
 def test_hard_parts_differ_in_posture_and_gravity():
