@@ -208,14 +208,47 @@ def test_write_folder_round_trip(tmp_path):
 # --- difficulty "hard", long logs, the 13-channel set ------------------------------------
 
 HARD_COMBINATIONS = [*COMBINATIONS, ("snap", "ft+joints")]
-# sha256 of simulate(motion, sensor=sensor, seed=0) (names, float64 data, events) computed on
-# main before the hard mode existed: the default data must never change
-DEFAULT_SHA256 = {
-    ("snap", "ft"): "60fc82cef751bc87f1c642a4f0f6bc0c67d0fc049bd9a02aecdb61e1be598449",
-    ("snap", "joints"): "7f86032582a5a432367d9cc0e23a311a124b5eeb53a4f16c7301ca7c61d2efdd",
-    ("slide", "ft"): "06a7a68685653445a66666f92cf8181ac62748982debf51c776d81cf48baaa9f",
-    ("slide", "joints"): "6a695354a7e21bb374c414e43cab1c91716f8031c031462373bf365fcfe49460",
+# simulate(motion, sensor=sensor, seed=0) computed on main before the hard mode existed (its
+# data's sha256 was identical there and here): the sha256 of names, shapes and events, and
+# per channel Σx and Σ((k mod 7) − 3)·x over all samples k. The sums are compared to 1e-9 of
+# Σ|x| rather than bit for bit, so that another CPU's last-ulp differences in exp/sin (SIMD
+# paths) do not fail the test, while any change of the model moves them by far more.
+DEFAULT_FINGERPRINT = {
+    ("snap", "ft"): ("10ea10736cbc58f5ba9751c084b48bfdfaa7cfe7feadc6a11c7a3fe34282dcbc",
+        [8234.95635529, -5369.39461371, 94425.1722518, -208.345818415, 901.484656584,
+         33.8734730483],
+        [-34.7345211228, 30.4951560407, -502.737973269, 0.985421025229, -28.258381527,
+         0.0276856899703]),
+    ("snap", "joints"): ("0253774184b7fa4902d835d1484cb7e2d6e92212eefd737f6953c8c954752a49",
+        [4547.08107577, -227406.656551, 103680.948578, -74586.6125008, 20189.6575414,
+         -12678.8949901, 636.957661694],
+        [-22.3055654961, 1248.28772921, -170.869367973, 530.893168726, -71.9156215258,
+         47.0936017862, -0.130944221035]),
+    ("slide", "ft"): ("df87877cd8f09c79a163c951032caa3901f0f3424a7929373c28aa9b69f4ffc9",
+        [29317.0253806, -351.002201092, 47750.2591325, 9.36262710191, 336.915582286, 5.45126266709],
+        [74.6213543768, 28.6478951118, 34.1582849247, 0.950226958494, -31.1490234319,
+         0.310071621616]),
+    ("slide", "joints"): ("c806240851824ea5a5cb9a78ec03c17a10a06b22ace9de0e1edef6923add28df",
+        [-19209.9485422, -213316.645433, 55020.0868649, -66401.5871126, 17530.0532516,
+         -7004.97761828, 2541.09274735],
+        [-1.62323744881, 1244.39151508, -344.022819064, 506.681372519, -79.2573953927,
+         71.8154532082, -8.53581480985]),
 }
+
+
+def fingerprint(ds) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
+    import hashlib
+
+    h = hashlib.sha256()
+    s1 = s2 = a = 0
+    for rec in ds:
+        events = [(e.label, e.index) for e in rec.events]
+        h.update(f"{rec.name}:{rec.data.shape}:{events};".encode())
+        w = (np.arange(rec.n_samples) % 7 - 3.0)[:, None]
+        s1 = s1 + rec.data.sum(axis=0)
+        s2 = s2 + (w * rec.data).sum(axis=0)
+        a = a + np.abs(rec.data).sum(axis=0)
+    return h.hexdigest(), s1, s2, a
 
 
 @cache
@@ -238,9 +271,13 @@ def digest(ds) -> str:
 
 @pytest.mark.parametrize(("motion", "sensor"), COMBINATIONS)
 def test_the_default_data_is_unchanged(motion, sensor):
-    assert digest(dataset(motion, sensor)) == DEFAULT_SHA256[(motion, sensor)]
+    structure, sums, weighted = DEFAULT_FINGERPRINT[(motion, sensor)]
+    got, s1, s2, scale = fingerprint(dataset(motion, sensor))
+    assert got == structure
+    np.testing.assert_allclose(s1, sums, rtol=0, atol=1e-9 * scale.max())
+    np.testing.assert_allclose(s2, weighted, rtol=0, atol=1e-9 * scale.max())
     explicit = simulate(motion, sensor=sensor, seed=0, difficulty="default", long_log=False)
-    assert digest(explicit) == DEFAULT_SHA256[(motion, sensor)]
+    assert digest(explicit) == digest(dataset(motion, sensor))  # the defaults, bit for bit
 
 
 @pytest.mark.parametrize(("motion", "sensor"), HARD_COMBINATIONS)
