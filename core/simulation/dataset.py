@@ -150,7 +150,8 @@ def part(motion: str, seed: int, p: int, difficult: bool) -> tuple[object, Arm |
 
 
 def recording_cycles(motion: str, part_params, protocol: str, seed: int, p: int, r: int,
-                     difficult: bool, long_log: bool):
+                     difficult: bool, long_log: bool
+                     ) -> tuple[list[Cycle], Contact, list[np.random.Generator]]:
     """Recording ``r`` of part ``p``: its cycles (event samples in the recording), the
     contact the sensors record and the random streams of the sensors."""
     if long_log:
