@@ -43,7 +43,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         action="store_true",
         help="each recording a continuous log of at most 10 s holding as many whole cycles "
         "(approach, event, stop, retract, idle) as fit, one event per cycle: ~11 snap / 8 "
-        "slide events per recording with ft (hard: 5-6), ~3 with joints (hard: 2); e.g. "
+        "slide events per recording with ft (hard: 4-7), 2-4 with joints (hard: 2-3); e.g. "
         "--per-part 15: 180 logs, ~1,950 snap events",
     )
     p.set_defaults(handler=run)

@@ -197,7 +197,7 @@ def simulate(
     whole cycles of its part as fit (approach, event, stop, a 0.04–0.08 s retract and a
     0.02–0.1 s idle time), one event per cycle, offsets and drift carried across the log:
     with ``ft``/``ft+joints`` about 11 snap or 8 slide events per recording (hard, with its
-    longer approaches: 5–6), with ``joints`` about 3 (hard: 2); e.g. ``parts=12,
+    longer approaches: 4–7), with ``joints`` 2–4 (hard: 2–3); e.g. ``parts=12,
     per_part=15``: 180 logs of 9–10 s holding ~1,950 snap events.
 
     Every random stream derives from ``numpy.random.SeedSequence`` keyed by the seed,
