@@ -50,7 +50,9 @@ RSS_GROWTH_LIMIT = 200 * MB
 # 256 MiB: 401 after ~2.5 s, +0.9 GB RSS; 1 GiB: 401 after 12.2 s, +3.3 GB, 8/58 polls late
 JSON_BODY_BYTES = 256 * MiB
 TEMP_LIMIT = 2 * MAX_UPLOAD  # the upload in artifacts/tmp and one copy in TMPDIR
-ANSWER_LIMIT_S = 1.0
+# a guard against reading what should be refused (a 1 GiB body took 12 s to refuse when it
+# was read), not a latency figure: the measured answer times are printed in the table
+ANSWER_LIMIT_S = 10.0
 B = "abuse-boundary-7f3a"
 CT = f"multipart/form-data; boundary={B}"
 WRENCH = "geometry_msgs/msg/WrenchStamped"

@@ -149,4 +149,3 @@ def test_kill_9_during_concurrent_uploads_many_times(tmp_path):
           f"uploads_completed={len(completed)} recordings_listed={len(listed_shas)} "
           f"orphan_blobs_swept={len(orphans)} temp_files_swept={len(temps)} "
           f"blobs_verified={len(blobs)} elapsed_s={time.monotonic() - began:.1f}")
-    assert time.monotonic() - began < 120

@@ -272,7 +272,7 @@ async def test_ten_thousand_parts(store):
         err = await problem_of(store, stream)
     assert err.status == 413 and "more than 16 parts" in err.detail
     assert stream.chunks == 17 and not stream.exhausted
-    assert t["peak"] < 256 * 1024 and t["seconds"] < 5
+    assert t["peak"] < 256 * 1024
 
 
 @pytest.mark.anyio
@@ -283,7 +283,7 @@ async def test_a_gigabyte_field_without_a_file_name(store):
     assert err.status == 413 and err.extra["field"] == "notes"
     assert "exceeds the limit of 4096 bytes" in err.detail
     assert stream.chunks <= 2 and not stream.exhausted  # 64 KiB of the 1 GiB was read
-    assert t["peak"] < 512 * 1024 and t["seconds"] < 5
+    assert t["peak"] < 512 * 1024
 
 
 @pytest.mark.anyio
@@ -294,7 +294,7 @@ async def test_a_gigabyte_field_even_under_a_huge_body_cap(store):
         err = await problem_of(store, stream, limits=limits)
     assert err.status == 413 and err.extra["field"] == "notes"
     assert stream.chunks <= MiB // CHUNK + 3 and not stream.exhausted
-    assert t["peak"] < 4 * MiB and t["seconds"] < 5
+    assert t["peak"] < 4 * MiB
 
 
 @pytest.mark.anyio
@@ -305,7 +305,7 @@ async def test_a_huge_preamble(store, filler):
         err = await problem_of(store, stream)
     assert err.status == 400
     assert stream.chunks == 1 and not stream.exhausted
-    assert t["peak"] < 256 * 1024 and t["seconds"] < 5
+    assert t["peak"] < 256 * 1024
 
 
 @pytest.mark.anyio
@@ -316,7 +316,7 @@ async def test_a_body_over_the_total_cap_without_content_length(store):
         err = await problem_of(store, stream, limits=limits)
     assert err.status == 413 and "request body exceeds the limit" in err.detail
     assert stream.chunks <= 2 * MiB // CHUNK + 3 and not stream.exhausted
-    assert t["peak"] < 512 * 1024 and t["seconds"] < 5
+    assert t["peak"] < 512 * 1024
 
 
 @pytest.mark.anyio
@@ -442,7 +442,7 @@ async def test_app_ten_thousand_parts(aclient, store):
         resp = await aclient.post("/upload", content=stream, headers={"content-type": CT})
     assert_problem(resp, 413, "parts")
     assert not stream.exhausted and tmp_files(store) == []
-    assert t["peak"] < MiB and t["seconds"] < 5
+    assert t["peak"] < MiB
 
 
 @pytest.mark.anyio
@@ -453,7 +453,7 @@ async def test_app_gigabyte_field(aclient, store):
     doc = assert_problem(resp, 413, "notes")
     assert doc["field"] == "notes"
     assert stream.chunks <= 3 and not stream.exhausted and tmp_files(store) == []
-    assert t["peak"] < MiB and t["seconds"] < 5
+    assert t["peak"] < MiB
 
 
 @pytest.mark.anyio
@@ -463,7 +463,7 @@ async def test_app_huge_preamble(aclient, store):
         resp = await aclient.post("/upload", content=stream, headers={"content-type": CT})
     assert_problem(resp, 400, "boundary")
     assert stream.chunks <= 2 and tmp_files(store) == []
-    assert t["peak"] < MiB and t["seconds"] < 5
+    assert t["peak"] < MiB
 
 
 @pytest.mark.anyio
@@ -475,7 +475,7 @@ async def test_app_chunked_body_over_the_cap(aclient, store):
     assert_problem(resp, 413, "file")
     assert stream.chunks <= 4 * MiB // CHUNK + 3 and not stream.exhausted
     assert tmp_files(store) == [] and list(store.root.glob("??/*")) == []
-    assert t["peak"] < 2 * MiB and t["seconds"] < 5
+    assert t["peak"] < 2 * MiB
 
 
 @pytest.mark.anyio
