@@ -5,6 +5,7 @@ on it — the reference every executor must reproduce byte for byte (timings asi
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import uuid
 from pathlib import Path
@@ -45,8 +46,17 @@ SHARED_REDIS = "redis://127.0.0.1:6379"
 
 
 def _shared_broker() -> str:
-    """A fresh database number on the shared Redis (127.0.0.1:6379), flushed."""
-    db = 1 + uuid.uuid4().int % 15
+    """A fresh database number on the shared Redis (127.0.0.1:6379), flushed.
+
+    Under pytest-xdist each worker process draws from its own numbers (gw0: 1–7, gw1: 8–14),
+    so two tests running at once never flush each other's broker."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    if worker.startswith("gw"):
+        index, count = int(worker[2:]), int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+        span = max(1, 15 // count)
+        db = 1 + index * span + uuid.uuid4().int % span
+    else:
+        db = 1 + uuid.uuid4().int % 15
     client = redis.Redis.from_url(f"{SHARED_REDIS}/{db}")
     client.ping()  # fails (never skips) when Redis is down
     client.flushdb()
