@@ -91,29 +91,47 @@ def _group_colours(n: int) -> list:
 
 
 def recording_figure(data: np.ndarray, channels, sample_rate_hz: float, events,
-                     title: str = "") -> Figure:
+                     title: str = "", *, max_points: int = 2000,
+                     max_channels: int = 24) -> Figure:
     """One recording: a panel per channel over time, every event a labelled vertical line.
 
-    ``events`` are ``(label, index)`` pairs.
+    ``events`` are ``(label, index)`` pairs. The figure is 9 inches (900 px at 100 dpi)
+    wide, so each channel is drawn from at most ``max_points`` points: the minimum and
+    maximum of each screen bucket (:func:`core.downsample.view_samples`), the envelope the
+    full signal would draw, at a cost that does not grow with the recording's length. At
+    most ``max_channels`` panels are drawn (the title says how many were left out), and the
+    events of one label are one line collection per panel, so neither thousands of channels
+    nor thousands of events make the rendering slow.
     """
-    n = len(channels)
+    from .downsample import view_samples
+
+    shown = list(channels)[:max_channels]
+    n = len(shown)
     fig = Figure(figsize=(9, 1.3 + 1.2 * n), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
-    t = np.arange(data.shape[0]) / sample_rate_hz
+    view = view_samples(data, 0, data.shape[0], max_points, list(range(n)))
+    t = view.x / sample_rate_hz
     labels = sorted({label for label, _ in events})
     colour = dict(zip(labels, colormaps["tab10"].colors, strict=False))
-    for k, (ax, name) in enumerate(zip(axes, channels, strict=True)):
-        ax.plot(t, data[:, k], lw=0.8, color="0.2")
+    times = {label: np.array([i for lab, i in events if lab == label]) / sample_rate_hz
+             for label in labels}
+    for k, (ax, name) in enumerate(zip(axes, shown, strict=True)):
+        ax.plot(t, view.values[k], lw=0.8, color="0.2")
         unit = channel_unit(name)
         ax.set_ylabel(f"{name} [{unit}]" if unit else name)
         ax.grid(alpha=0.3)
-        for label, index in events:
-            ax.axvline(index / sample_rate_hz, color=colour[label], lw=1.2, ls="--",
-                       label=label if k == 0 else None)
+        for label in labels:
+            ax.vlines(times[label], 0, 1, transform=ax.get_xaxis_transform(),
+                      colors=[colour[label]], lw=1.2, linestyles="--",
+                      label=label if k == 0 else None)
     if labels:
         axes[0].legend(loc="upper left", fontsize="small", title="events")
     axes[-1].set_xlabel("time [s]")
+    hidden = len(channels) - n
+    if hidden:
+        title = f"{title} · first {n} of {len(channels)} channels" if title else (
+            f"first {n} of {len(channels)} channels")
     if title:
         fig.suptitle(title)
     return fig

@@ -141,7 +141,7 @@ async def import_recordings(dataset_id: str, request: Request, ws: deps.CurrentW
 def plot_recording(recording_id: str, ws: deps.CurrentWorkspace, db: deps.DbSession,
                    store: deps.Store) -> Response:
     """A PNG of the recording's channels over time with its events marked."""
-    row = repository.recording(db, ws.id, recording_id)
+    row = released(db, repository.recording(db, ws.id, recording_id))
     return Response(service.plot_png(store, row), media_type="image/png")
 
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import threading
+from collections import OrderedDict
 from pathlib import PurePosixPath
 
 import numpy as np
@@ -208,16 +210,39 @@ def import_archive(session: Session, store: ArtifactStore, dataset: Dataset,
     return rows, created
 
 
+#: renders at once across the process's request threads: a plot takes a core for a moment,
+#: so a burst of plot requests queues here instead of starving every other route
+_PLOT_RENDERS = threading.BoundedSemaphore(2)
+_PLOT_CACHE_SIZE = 64  # PNGs of ~50–200 KB: at most ~13 MB per process
+_plot_cache: OrderedDict[tuple, bytes] = OrderedDict()
+_plot_cache_lock = threading.Lock()
+
+
 def plot_png(store: ArtifactStore, row: Recording) -> bytes:
-    """The recording's channels and events as a PNG (from its normalised array)."""
+    """The recording's channels and events as a PNG (from its normalised array), downsampled
+    to the pixels it fills and cached by content (the array's sha256 — the same bytes in
+    any store —, the channels, rate, events and title): a second request for an unchanged
+    recording renders nothing."""
     from core.plots import recording_figure
     from core.report import figure_png
 
-    with store.open(row.array_sha256) as handle:
-        data = np.load(handle, allow_pickle=False)
-    events = [(e["label"], e["index"]) for e in row.events]
+    events = tuple((e["label"], int(e["index"])) for e in row.events)
     title = f"{row.original_name or row.id} · group {row.group}"
-    return figure_png(recording_figure(data, row.channels, row.sample_rate_hz, events, title))
+    key = (row.array_sha256, tuple(row.channels), float(row.sample_rate_hz), events, title)
+    with _plot_cache_lock:
+        if key in _plot_cache:
+            _plot_cache.move_to_end(key)
+            return _plot_cache[key]
+    with _PLOT_RENDERS:
+        with store.open(row.array_sha256) as handle:
+            data = np.load(handle, allow_pickle=False)
+        png = figure_png(recording_figure(data, row.channels, row.sample_rate_hz, events,
+                                          title))
+    with _plot_cache_lock:
+        _plot_cache[key] = png
+        while len(_plot_cache) > _PLOT_CACHE_SIZE:
+            _plot_cache.popitem(last=False)
+    return png
 
 
 def referenced_blobs(session: Session) -> set[str]:

@@ -157,6 +157,13 @@ def test_the_plot_is_a_png_of_the_channels_and_is_workspace_scoped(service):
     assert plot.status_code == 200 and plot.headers["content-type"] == "image/png"
     assert plot.content.startswith(b"\x89PNG\r\n\x1a\n") and len(plot.content) > 5_000
     assert client.get(f"/v1/recordings/{rec}/plot", headers=other).status_code == 404
+    # cached by content: the same bytes again; new events give a new plot
+    assert client.get(f"/v1/recordings/{rec}/plot", headers=auth).content == plot.content
+    patched = client.patch(f"/v1/recordings/{rec}", headers=auth,
+                           json={"events": [{"label": "snap", "index": 3}]})
+    assert patched.status_code == 200, patched.text
+    again = client.get(f"/v1/recordings/{rec}/plot", headers=auth)
+    assert again.status_code == 200 and again.content != plot.content
 
 
 def test_too_many_multipart_parts_are_refused_before_anything_is_stored(service):
