@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 from datetime import datetime
+from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field
+
+#: A JSON scalar kept as an attribute (string, number, boolean or null).
+Scalar = str | int | float | bool | None
 
 
 class DatasetCreate(BaseModel):
@@ -28,24 +32,23 @@ class DatasetOut(BaseModel):
 
 
 class Event(BaseModel):
+    """A stored event: its label, sample index and attributes (left out when none)."""
+
     label: str = Field(min_length=1, max_length=100)
     index: int = Field(ge=0)
+    attributes: dict[str, Scalar] = Field(default_factory=dict, exclude_if=lambda v: not v)
 
 
 class EventIn(BaseModel):
-    """An event by sample ``index`` or by time ``t`` in seconds from the first sample."""
+    """An event by sample ``index``, time ``t`` in seconds from the first sample, or both
+    (within half a sample of each other); other keys are kept as its attributes."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="allow", json_schema_extra={
+        "examples": [{"label": "snap", "index": 612, "t": 2.448, "symbol": "N"}]})
 
-    label: str = Field(min_length=1, max_length=100)
-    index: int | None = Field(default=None, ge=0)
-    t: float | None = Field(default=None, ge=0)
-
-    @model_validator(mode="after")
-    def _one_position(self) -> EventIn:
-        if (self.index is None) == (self.t is None):
-            raise ValueError("an event gives exactly one of index and t")
-        return self
+    label: str
+    index: int | None = None
+    t: float | None = None
 
 
 class RecordingOut(BaseModel):
@@ -66,14 +69,22 @@ class RecordingOut(BaseModel):
     sha256: str
     format: str
     original_name: str | None
+    attributes: dict[str, Scalar] = Field(default_factory=dict)
     created_at: datetime
 
 
 class RecordingPatch(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """New labels, checked exactly as on upload (the events and attributes are read by
+    the same parser as labels.json)."""
 
-    group: str | None = Field(default=None, min_length=1, max_length=200)
-    events: list[EventIn] | None = None
+    model_config = ConfigDict(extra="forbid", json_schema_extra={
+        "examples": [{"group": "part03", "events": [{"label": "snap", "t": 2.448}],
+                      "attributes": {"operator": "anna"}}]})
+
+    group: str | None = None
+    events: list[dict[str, Any]] | None = Field(
+        default=None, description="events as in labels.json (see EventIn)")
+    attributes: dict[str, Any] | None = None
 
 
 class ImportOut(BaseModel):

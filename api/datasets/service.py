@@ -23,6 +23,13 @@ from api.uploads.zipimport import open_zip_safely
 from core.recordings import LABELS_FILE, RecordingError, load_recording
 from core.recordings import Recording as CoreRecording
 from core.recordings.folder import load_archive
+from core.recordings.labels import (
+    check_attributes,
+    event_dicts,
+    parse_events,
+    resolve_events,
+)
+from core.recordings.options import read_options
 
 from . import repository
 from .schemas import DatasetCreate, RecordingPatch
@@ -57,29 +64,76 @@ def upload_suffix(upload: UploadedFile, topic: str | None) -> str:
     return suffix
 
 
-def parse_events(text: str | None) -> list[dict]:
-    if text is None or not text.strip():
-        return []
-    try:
-        events = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise Unprocessable(f"events is not JSON: {exc.msg} at {exc.pos}",
-                            field="events") from None
-    if not isinstance(events, list):
-        raise Unprocessable("events must be a JSON list of {label, index | t}", field="events")
-    return events
+#: Form fields of an upload that hold JSON; the others are plain text.
+JSON_FIELDS = ("events", "attributes", "channel_map")
+MAX_GROUP = 200
 
 
-def parse_recording(source, *, name: str, group: str | None, events: list[dict],
-                    dataset: Dataset, topic: str | None) -> CoreRecording:
-    """Read and validate one recording against the dataset (channels and rate)."""
-    if not group or not group.strip():
+def decode_fields(fields: dict[str, str]) -> dict:
+    """An upload's text form fields as the values of a labels.json entry: ``events``,
+    ``attributes`` and ``channel_map`` are JSON, ``sample_rate_hz`` a number, ``resample``
+    a boolean (true/false/1/0/yes/no); blank fields count as absent."""
+    values: dict = {}
+    for key in ("group", "time_column", "time_unit"):
+        if (fields.get(key) or "").strip():
+            values[key] = fields[key].strip()
+    for key in JSON_FIELDS:
+        text = fields.get(key)
+        if text is None or not text.strip():
+            continue
+        try:
+            values[key] = json.loads(text, parse_constant=_no_constant)
+        except (ValueError, RecursionError) as exc:
+            where = (f": {exc.msg} at character {exc.pos}"
+                     if isinstance(exc, json.JSONDecodeError) else f": {exc}"[:200])
+            raise Unprocessable(f"{key} is not valid JSON{where}; expected e.g. "
+                                f"{_JSON_EXAMPLES[key]}", field=key) from None
+    if (fields.get("sample_rate_hz") or "").strip():
+        try:
+            values["sample_rate_hz"] = float(fields["sample_rate_hz"])
+        except ValueError:
+            raise Unprocessable(f"sample_rate_hz must be a number of Hz, got "
+                                f"{fields['sample_rate_hz'][:40]!r}",
+                                field="sample_rate_hz") from None
+    if (fields.get("resample") or "").strip():
+        flag = fields["resample"].strip().lower()
+        if flag not in _BOOLEANS:
+            raise Unprocessable(f"resample must be true or false, got "
+                                f"{fields['resample'][:40]!r}", field="resample")
+        values["resample"] = _BOOLEANS[flag]
+    return values
+
+
+_BOOLEANS = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
+_JSON_EXAMPLES = {"events": '[{"label": "snap", "index": 612}]',
+                  "attributes": '{"operator": "anna"}',
+                  "channel_map": '{"force_z": "Fz"}'}
+
+
+def _no_constant(name: str) -> None:
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def check_group(group: object) -> str:
+    """A group as stored: a non-blank string of at most :data:`MAX_GROUP` characters."""
+    if not isinstance(group, str) or not group.strip():
         raise Unprocessable("group is required (the part or object recorded)", field="group")
-    if len(group.strip()) > 200:
-        raise Unprocessable("group is longer than 200 characters", field="group")
+    if len(group.strip()) > MAX_GROUP:
+        raise Unprocessable(f"group is longer than {MAX_GROUP} characters", field="group")
+    return group.strip()
+
+
+def parse_recording(source, *, name: str, values: dict, dataset: Dataset,
+                    topic: str | None) -> CoreRecording:
+    """Read and validate one recording against the dataset (channels and rate);
+    ``values`` are the labels and options as in a labels.json entry."""
+    group = check_group(values.get("group"))
     try:
-        rec = load_recording(source, file=name, group=group.strip(), events=events,
-                             sample_rate_hz=dataset.sample_rate_hz, topic=topic)
+        rec = load_recording(source, file=name, group=group, events=values.get("events"),
+                             sample_rate_hz=values.get("sample_rate_hz"), topic=topic,
+                             attributes=values.get("attributes"),
+                             options=read_options(values, file=name),
+                             target_rate_hz=dataset.sample_rate_hz)
     except RecordingError as exc:
         raise as_problem(exc) from None
     check_against(dataset, rec, name)
@@ -128,8 +182,8 @@ def add_recording(session: Session, store: ArtifactStore, dataset: Dataset,
         dataset.sample_rate_hz = rec.sample_rate_hz
     row = Recording(workspace_id=dataset.workspace_id, dataset_id=dataset.id, sha256=sha256,
                     format=fmt, array_sha256=array.sha256, group=rec.group,
-                    events=[{"label": e.label, "index": e.index} for e in rec.events],
-                    n_samples=rec.n_samples, channels=list(rec.channels),
+                    events=event_dicts(rec.events), attributes=dict(rec.attributes),
+                    t0=rec.t0, n_samples=rec.n_samples, channels=list(rec.channels),
                     sample_rate_hz=rec.sample_rate_hz, original_name=original_name)
     session.add(row)
     session.flush()
@@ -138,18 +192,19 @@ def add_recording(session: Session, store: ArtifactStore, dataset: Dataset,
 
 def ingest_upload(session: Session, store: ArtifactStore, dataset: Dataset,
                   upload: UploadedFile, fields: dict[str, str]) -> tuple[Recording, bool]:
-    """One uploaded recording: (row, created). Identical bytes → the existing row."""
+    """One uploaded recording: (row, created). Identical bytes with identical labels →
+    the existing row; identical bytes with other labels → 409 (labels change by PATCH)."""
     topic = fields.get("topic") or None
     suffix = upload_suffix(upload, topic)
-    existing = repository.recording_with_content(session, dataset.id, upload.sha256)
-    if existing is not None:
-        return existing, False
     name = upload.filename or f"upload{suffix}"
     if PurePosixPath(name).suffix.lower() != suffix:
         name = f"{name}{suffix}"
-    rec = parse_recording(upload.temp_path, name=name, group=fields.get("group"),
-                          events=parse_events(fields.get("events")), dataset=dataset,
-                          topic=topic)
+    rec = parse_recording(upload.temp_path, name=name, values=decode_fields(fields),
+                          dataset=dataset, topic=topic)
+    existing = repository.recording_with_content(session, dataset.id, upload.sha256)
+    if existing is not None:
+        check_same(existing, rec, name)
+        return existing, False
     row = add_recording(
         session, store, dataset, rec, sha256=upload.sha256, fmt=FORMATS[suffix],
         original_name=upload.filename,
@@ -157,18 +212,39 @@ def ingest_upload(session: Session, store: ArtifactStore, dataset: Dataset,
     return row, True
 
 
+def check_same(row: Recording, rec: CoreRecording, name: str) -> None:
+    """409 unless ``rec`` (the same bytes again) has the stored recording's labels and
+    was read the same way."""
+    read = (list(rec.channels), rec.n_samples, rec.sample_rate_hz)
+    if read != (list(row.channels), row.n_samples, row.sample_rate_hz):
+        raise Conflict(
+            f"these bytes are stored already as recording {row.id}, read with other options "
+            f"(channels {row.channels}, {row.n_samples} samples at {row.sample_rate_hz:g} "
+            "Hz); delete it first to read them differently", file=name,
+            existing_id=row.id)
+    labels = (rec.group, event_dicts(rec.events), dict(rec.attributes))
+    if labels != (row.group, row.events, row.attributes or {}):
+        raise Conflict(
+            f"these bytes are stored already as recording {row.id} with other labels (group, "
+            f"events or attributes); to change its labels use PATCH /v1/recordings/{row.id}",
+            file=name, existing_id=row.id)
+
+
 def relabel(session: Session, row: Recording, patch: RecordingPatch) -> Recording:
-    if patch.group is not None:
-        row.group = patch.group
-    if patch.events is not None:
-        events = []
-        for k, e in enumerate(patch.events):
-            index = e.index if e.index is not None else round(e.t * row.sample_rate_hz)
-            if not 0 <= index < row.n_samples:
-                raise Unprocessable(f"event index {index} out of range 0..{row.n_samples - 1}",
-                                    field=f"events[{k}]")
-            events.append({"label": e.label, "index": int(index)})
-        row.events = sorted(events, key=lambda e: (e["index"], e["label"]))
+    """PATCH: new group, events and/or attributes, validated exactly as on upload."""
+    group = check_group(patch.group) if patch.group is not None else row.group
+    try:
+        events = row.events
+        if patch.events is not None:
+            specs = parse_events(patch.events, None)
+            events = event_dicts(sorted(
+                resolve_events(specs, row.n_samples, row.sample_rate_hz, None, t0=row.t0),
+                key=lambda e: (e.index, e.label)))
+        attributes = (row.attributes if patch.attributes is None
+                      else check_attributes(patch.attributes, file=None))
+    except RecordingError as exc:
+        raise as_problem(exc) from None
+    row.group, row.events, row.attributes = group, events, attributes
     session.flush()
     return row
 
@@ -188,18 +264,23 @@ def import_archive(session: Session, store: ArtifactStore, dataset: Dataset,
         try:
             listed = load_archive(archive.read(LABELS_FILE),
                                   lambda f: archive.read(f) if f in names else None,
-                                  name=dataset.name)
+                                  name=dataset.name, target_rate_hz=dataset.sample_rate_hz)
         except RecordingError as exc:
             raise as_problem(exc) from None
-    for file, _, rec in listed:
-        check_against(dataset, rec, file)
-    rows, created = [], 0
+    existing_rows = {}
     for file, raw, rec in listed:
+        check_against(dataset, rec, file)
         sha = hashlib.sha256(raw).hexdigest()
         existing = repository.recording_with_content(session, dataset.id, sha)
         if existing is not None:
-            rows.append(existing)
+            check_same(existing, rec, file)  # every one before anything is stored
+            existing_rows[file] = existing
+    rows, created = [], 0
+    for file, raw, rec in listed:
+        if file in existing_rows:
+            rows.append(existing_rows[file])
             continue
+        sha = hashlib.sha256(raw).hexdigest()
         fmt = FORMATS[PurePosixPath(file).suffix.lower()]
         rows.append(add_recording(session, store, dataset, rec, sha256=sha, fmt=fmt,
                                   original_name=file,

@@ -26,6 +26,7 @@ from sqlalchemy import (
     Text,
     TypeDecorator,
     UniqueConstraint,
+    text,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
@@ -140,7 +141,9 @@ class Recording(Base):
     """One uploaded recording: the raw upload's hash and the normalised array's hash.
 
     ``original_name`` is metadata only; files on disk are named by their hashes.
-    ``events`` is a list of ``{"label": str, "index": int}``.
+    ``events`` is a list of ``{"label": str, "index": int}`` (plus ``"attributes"``
+    when the event has some); ``attributes`` the recording's; ``t0`` the first sample's
+    time on the file's clock (events given by ``t`` may use that clock).
     """
 
     __tablename__ = "recordings"
@@ -163,6 +166,9 @@ class Recording(Base):
     channels: Mapped[list[Any]] = mapped_column()
     sample_rate_hz: Mapped[float] = mapped_column(Float)
     original_name: Mapped[str | None] = mapped_column(Text, default=None)
+    attributes: Mapped[dict[str, Any]] = mapped_column(default=dict,
+                                                       server_default=text("'{}'"))
+    t0: Mapped[float] = mapped_column(Float, default=0.0, server_default=text("0"))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
     workspace: Mapped[Workspace] = relationship()

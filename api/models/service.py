@@ -8,7 +8,7 @@ from pathlib import PurePosixPath
 import numpy as np
 from sqlalchemy.orm import Session
 
-from api.datasets.service import as_problem, parse_events, upload_suffix
+from api.datasets.service import as_problem, decode_fields, upload_suffix
 from api.db import Model, ModelAlias, ModelVersion, Recording
 from api.db.models import utcnow
 from api.errors import Unprocessable
@@ -70,7 +70,7 @@ def detect(store: ArtifactStore, model: Model, row: ModelVersion, upload: Upload
     detector, manifest = load_version(store, row)
     try:
         recording = load_recording(upload.temp_path, file=name, group="detect",
-                                   events=parse_events(fields.get("events")),
+                                   events=decode_fields(fields).get("events"),
                                    sample_rate_hz=detector.sample_rate_hz, topic=topic)
     except RecordingError as exc:
         raise as_problem(exc) from None

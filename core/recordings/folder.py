@@ -5,10 +5,13 @@
     [{"file": "part03_rec2.csv", "group": "part03", "sample_rate_hz": 250,
       "events": [{"label": "snap", "index": 612}, {"label": "slip", "t": 3.1}]}, ...]
 
-``file`` (a plain file name in the folder, .csv, .npz or .parquet), ``group`` (a non-blank string)
-and ``events`` (a list, possibly empty) are required; ``sample_rate_hz`` is optional when
-the file has a time column. An event gives its sample ``index`` or its time ``t`` in
-seconds, never both. Unknown keys are refused (they are usually typos).
+``file`` (a plain file name in the folder, .csv, .npz or .parquet) and ``group`` (a
+non-blank string) are required; ``events`` is a list, possibly empty or left out;
+``sample_rate_hz`` is optional when the file has a time column. ``time_column``,
+``time_unit``, ``channel_map`` and ``resample`` say how to read the file
+(:mod:`.options`). Events and other keys follow :mod:`.labels`: an event gives its sample
+``index``, its time ``t`` in seconds from the first sample, or both (agreeing to within
+half a sample); keys the format does not know are kept as ``attributes``.
 """
 
 from __future__ import annotations
@@ -16,36 +19,47 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
-from .model import Dataset, Event, Recording, RecordingError
-from .readers import SUFFIXES, TIME_COLUMNS, Source, Table, check_sample_rate, read_table
+from .labels import attributes_of, check_attributes, event_dicts, kind, parse_events, short
+from .labels import resolve_events as _resolve
+from .model import Dataset, Recording, RecordingError
+from .options import (
+    DEFAULT_OPTIONS,
+    OPTION_KEYS,
+    ReadOptions,
+    apply_channel_map,
+    conform_rate,
+    read_options,
+)
+from .readers import SUFFIXES, TIME_COLUMNS, Source, check_sample_rate, read_table
 
 LABELS_FILE = "labels.json"
 
-_ENTRY_KEYS = frozenset({"file", "group", "sample_rate_hz", "events"})
-_REQUIRED_KEYS = ("file", "group", "events")
-_EVENT_KEYS = frozenset({"label", "index", "t"})
+_ENTRY_KEYS = frozenset({"file", "group", "sample_rate_hz", "events", "attributes"}
+                        | OPTION_KEYS)
+_REQUIRED_KEYS = ("file", "group")
+_kind, _short = kind, short
 
 
 # --------------------------------------------------------------------------- writing
 
 
 def labels_entry(recording: Recording, file: str) -> dict:
-    """The labels.json entry describing ``recording`` stored as ``file``."""
+    """The labels.json entry describing ``recording`` stored as ``file``; attributes are
+    written back as the entry's and the events' own keys, as their source gave them."""
     return {
         "file": file,
         "group": recording.group,
         "sample_rate_hz": recording.sample_rate_hz,
-        "events": [{"label": e.label, "index": e.index} for e in recording.events],
+        **recording.attributes,
+        "events": [{**e.pop("attributes", {}), **e} for e in event_dicts(recording.events)],
     }
 
 
@@ -98,99 +112,7 @@ def write_folder(recordings: Iterable[Recording], directory: str | Path) -> Path
     return directory
 
 
-# --------------------------------------------------------------------------- events
-
-
-@dataclass(frozen=True)
-class _EventSpec:
-    """An event as given: its label and exactly one of ``index`` and ``t`` (seconds)."""
-
-    label: str
-    index: int | None
-    t: float | None
-
-
-def _parse_events(events: object, file: str | None) -> tuple[_EventSpec, ...]:
-    """Check the structure of an events list; fields are named ``events[k].key``."""
-    if isinstance(events, str | bytes) or not isinstance(events, Sequence):
-        raise RecordingError(f"events must be a list, got {_kind(events)}", file=file,
-                             field="events")
-    specs = []
-    for k, event in enumerate(events):
-        where = f"events[{k}]"
-        if not isinstance(event, Mapping):
-            raise RecordingError(f"an event must be an object, got {_kind(event)}", file=file,
-                                 field=where)
-        for key in event:
-            if key not in _EVENT_KEYS:
-                raise RecordingError(f"unknown key {_short(key)}; an event has label and "
-                                     "index or t", file=file, field=f"{where}.{key}")
-        label = event.get("label")
-        if not isinstance(label, str) or not label.strip():
-            raise RecordingError(
-                "missing label" if label is None
-                else f"label must be a non-blank string, got {_short(label)}",
-                file=file, field=f"{where}.label",
-            )
-        has_index, has_t = "index" in event, "t" in event
-        if has_index == has_t:
-            raise RecordingError(
-                "give exactly one of index and t" + (" (both given)" if has_index else ""),
-                file=file, field=where,
-            )
-        index = t = None
-        if has_index:
-            index = event["index"]
-            if isinstance(index, bool) or not isinstance(index, int | np.integer):
-                raise RecordingError(f"index must be an integer, got {_short(index)}",
-                                     file=file, field=f"{where}.index")
-            index = int(index)
-        else:
-            t = event["t"]
-            if isinstance(t, bool) or not isinstance(t, int | float | np.integer | np.floating):
-                raise RecordingError(f"t must be a number of seconds, got {_short(t)}",
-                                     file=file, field=f"{where}.t")
-            try:
-                t = float(t)
-            except OverflowError:
-                t = math.inf
-            if not math.isfinite(t):
-                raise RecordingError(f"t must be finite, got {_short(event['t'])}", file=file,
-                                     field=f"{where}.t")
-        specs.append(_EventSpec(label, index, t))
-    return tuple(specs)
-
-
-def _resolve_events(specs: Sequence[_EventSpec], table: Table, file: str) -> tuple[Event, ...]:
-    """Sample indices on the table's time base: nearest sample to ``t0 + k / rate``."""
-    n = table.n_samples
-    resolved: list[Event] = []
-    seen: dict[tuple[str, int], int] = {}
-    for k, spec in enumerate(specs):
-        if spec.index is not None:
-            index = spec.index
-            if not 0 <= index < n:
-                raise RecordingError(f"event index {index} out of range 0..{n - 1}", file=file,
-                                     field=f"events[{k}].index")
-        else:
-            position = (spec.t - table.t0) * table.sample_rate_hz
-            if not -0.5 <= position < n - 0.5:
-                end = table.t0 + (n - 1) / table.sample_rate_hz
-                raise RecordingError(
-                    f"event t = {spec.t!r} s lies outside the recording "
-                    f"({table.t0:g} … {end:g} s)",
-                    file=file, field=f"events[{k}].t",
-                )
-            index = math.floor(position + 0.5)  # nearest sample, halves round up
-        key = (spec.label, index)
-        if key in seen:
-            raise RecordingError(
-                f"duplicate event {spec.label!r} at sample {index} (same as events[{seen[key]}])",
-                file=file, field=f"events[{k}]",
-            )
-        seen[key] = k
-        resolved.append(Event(spec.label, index))
-    return tuple(resolved)
+# --------------------------------------------------------------------------- checks
 
 
 def _check_group(group: object, file: str | None) -> str:
@@ -208,33 +130,46 @@ def load_recording(
     *,
     file: str,
     group: str,
-    events: Sequence[Mapping],
+    events: Sequence[Mapping] | None,
     sample_rate_hz: float | None = None,
     topic: str | None = None,
+    attributes: Mapping | None = None,
+    options: ReadOptions = DEFAULT_OPTIONS,
+    target_rate_hz: float | None = None,
 ) -> Recording:
     """One recording from an uploaded ``source`` (path, bytes or binary file object).
 
     ``file`` is its name (the suffix picks the reader; errors and the recording's
-    ``name`` use it); ``events`` is a list of ``{label, index}`` or ``{label, t}`` dicts as
-    in labels.json. Event times ``t`` map to the nearest sample on the file's time base
-    (``t0`` of its time column, 0 without one). Errors about the arguments name
-    ``group``, ``sample_rate_hz`` or ``events[k].…`` in ``field``. ``topic`` selects the
-    topic of a ROS 2 bag (.mcap, .db3, or a .zip of the bag directory); see
-    :func:`~core.recordings.readers.read_table`.
+    ``name`` use it); ``events`` is a list of event objects as in labels.json
+    (:func:`~core.recordings.labels.parse_events`), ``attributes`` the recording's.
+    ``sample_rate_hz`` is the file's own rate (needed without a time column, unless
+    ``target_rate_hz``, the dataset's rate, applies); a file at another rate than
+    ``target_rate_hz`` is refused unless ``options.resample``
+    (:func:`~core.recordings.options.conform_rate`). Errors about the arguments name
+    ``group``, ``sample_rate_hz``, ``events[k].…``, ``attributes.…`` or the option in
+    ``field``. ``topic`` selects the topic of a ROS 2 bag (.mcap, .db3, or a .zip of the
+    bag directory); see :func:`~core.recordings.readers.read_table`.
     """
     if not isinstance(file, str) or not file:
         raise RecordingError("a file name is required", field="file")
     group = _check_group(group, file)
     rate = check_sample_rate(sample_rate_hz, file=file)
-    specs = _parse_events(events, file)
-    table = read_table(source, file=file, sample_rate_hz=rate, topic=topic)
+    specs = parse_events([] if events is None else events, file)
+    attributes = check_attributes({} if attributes is None else attributes, file=file)
+    table = read_table(source, file=file, sample_rate_hz=rate, topic=topic,
+                       time=options.time_spec(target_rate_hz))
+    table = apply_channel_map(table, options.channel_map, file)
+    resolved = _resolve(specs, table.n_samples, table.sample_rate_hz, file, t0=table.t0)
+    table, resolved = conform_rate(table, resolved, target_rate_hz, options.resample, file)
     return Recording(
         name=file,
         data=table.data,
         channels=table.channels,
         sample_rate_hz=table.sample_rate_hz,
         group=group,
-        events=_resolve_events(specs, table, file),
+        events=resolved,
+        attributes=attributes,
+        t0=table.t0,
     )
 
 
@@ -258,9 +193,11 @@ def load_folder(directory: str | Path) -> Dataset:
 
 
 def load_archive(labels: bytes, member: Callable[[str], bytes | None],
-                 name: str = "archive") -> list[tuple[str, bytes, Recording]]:
+                 name: str = "archive", target_rate_hz: float | None = None,
+                 ) -> list[tuple[str, bytes, Recording]]:
     """The folder format from an archive (a bulk upload): ``labels`` is labels.json's
     bytes, ``member(file)`` a listed file's bytes or None if the archive lacks it.
+    ``target_rate_hz`` is the dataset's rate (default: the first recording's).
 
     Returns ``(file, raw bytes, recording)`` per listed file, validated exactly as
     :func:`load_folder` does (and the recordings must form one :class:`Dataset`).
@@ -275,12 +212,14 @@ def load_archive(labels: bytes, member: Callable[[str], bytes | None],
         raw[file] = data
         return data
 
-    recordings = _load_listed(_parse_labels(labels), source)
+    recordings = _load_listed(_parse_labels(labels), source, target_rate_hz)
     Dataset(tuple(recordings), name=name)  # shared channels and rate, or a clear error
     return [(r.name, raw[r.name], r) for r in recordings]
 
 
-def _load_listed(entries: list, source_of: Callable[[str, int], Source]) -> list[Recording]:
+def _load_listed(entries: list, source_of: Callable[[str, int], Source],
+                 target_rate_hz: float | None = None) -> list[Recording]:
+    """The listed recordings, each at ``target_rate_hz`` (default: the first one's rate)."""
     checked = []
     seen: dict[str, int] = {}
     for k, entry in enumerate(entries):
@@ -293,10 +232,14 @@ def _load_listed(entries: list, source_of: Callable[[str, int], Source]) -> list
     recordings = []
     for k, (file, entry) in enumerate(checked):
         try:
-            recordings.append(load_recording(
-                source_of(file, k), file=file, group=entry["group"], events=entry["events"],
-                sample_rate_hz=entry.get("sample_rate_hz"),
-            ))
+            rec = load_recording(
+                source_of(file, k), file=file, group=entry["group"],
+                events=entry.get("events"), sample_rate_hz=entry.get("sample_rate_hz"),
+                attributes=attributes_of(entry, _ENTRY_KEYS, file=LABELS_FILE),
+                options=read_options(entry, file=LABELS_FILE), target_rate_hz=target_rate_hz,
+            )
+            recordings.append(rec)
+            target_rate_hz = rec.sample_rate_hz if target_rate_hz is None else target_rate_hz
         except RecordingError as exc:
             raise _relocate(exc, k) from None
     return recordings
@@ -338,12 +281,7 @@ def _check_entry(entry: object, k: int) -> str:
     if not isinstance(entry, dict):
         raise RecordingError(f"an entry must be an object, got {_kind(entry)}",
                              file=LABELS_FILE, field=f"[{k}]")
-    for key in entry:
-        if key not in _ENTRY_KEYS:
-            raise RecordingError(
-                f"unknown key {_short(key)}; an entry has {', '.join(sorted(_ENTRY_KEYS))}",
-                file=LABELS_FILE, field=f"[{k}].{key}",
-            )
+    attributes_of(entry, _ENTRY_KEYS, file=LABELS_FILE, where=f"[{k}].")
     for key in _REQUIRED_KEYS:
         if key not in entry:
             raise RecordingError(f"missing key {key!r}", file=LABELS_FILE, field=f"[{k}].{key}")
@@ -364,7 +302,8 @@ def _check_entry(entry: object, k: int) -> str:
     try:
         _check_group(entry["group"], LABELS_FILE)
         check_sample_rate(entry.get("sample_rate_hz"), file=LABELS_FILE)
-        _parse_events(entry["events"], LABELS_FILE)
+        parse_events(entry.get("events", []), LABELS_FILE)
+        read_options(entry, file=LABELS_FILE)
     except RecordingError as exc:
         raise _relocate(exc, k) from None
     return file

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -78,15 +79,18 @@ def _rebuild_error(problem, file, row, column, field) -> RecordingError:
 
 @dataclass(frozen=True)
 class Event:
-    """A labelled transient at a sample index (SPEC §2)."""
+    """A labelled transient at a sample index (SPEC §2), with the attributes (JSON scalars)
+    its source gave beyond label and position."""
 
     label: str
     index: int
+    attributes: Mapping[str, Any] = field(default_factory=dict, hash=False)
 
 
 @dataclass(frozen=True, eq=False)
 class Recording:
-    """A T×C array at a uniform rate with channel names, a group and events (SPEC §2).
+    """A T×C array at a uniform rate with channel names, a group, events and the
+    recording's attributes (JSON scalars its labels gave beyond the format's keys; SPEC §2).
 
     ``data`` is stored as a read-only, C-contiguous float64 array. Construction validates
     the invariants every later stage relies on and raises :class:`RecordingError`.
@@ -98,6 +102,9 @@ class Recording:
     sample_rate_hz: float
     group: str
     events: tuple[Event, ...] = field(default=())
+    attributes: Mapping[str, Any] = field(default_factory=dict)
+    #: time of the first sample on the file's own clock, in seconds (0 without a time column)
+    t0: float = 0.0
 
     def __post_init__(self) -> None:
         data = np.ascontiguousarray(self.data, dtype=np.float64)
@@ -144,7 +151,9 @@ class Recording:
         object.__setattr__(self, "channels", channels)
         object.__setattr__(self, "sample_rate_hz", rate)
         object.__setattr__(self, "group", str(self.group))
-        events = (Event(e.label, int(e.index)) for e in events)
+        object.__setattr__(self, "attributes", dict(self.attributes))
+        object.__setattr__(self, "t0", float(self.t0))
+        events = (Event(e.label, int(e.index), dict(e.attributes)) for e in events)
         object.__setattr__(self, "events", tuple(sorted(events, key=lambda e: (e.index, e.label))))
 
     @property

@@ -18,8 +18,10 @@ import pyarrow.parquet as pq
 
 from .model import RecordingError, _check_unique_channels, check_expansion
 from .readers import (
+    NO_TIME_SPEC,
     Source,
     Table,
+    TimeSpec,
     _arrow_arrays,
     _describe,
     _finish_columns,
@@ -32,7 +34,8 @@ from .readers import (
 MAX_PARQUET_BYTES = 4 << 30
 
 
-def read_parquet(source: Source, *, file: str, sample_rate_hz: float | None = None) -> Table:
+def read_parquet(source: Source, *, file: str, sample_rate_hz: float | None = None,
+                 time: TimeSpec = NO_TIME_SPEC) -> Table:
     """Read a Parquet recording: one numeric column per channel, optional ``t``/``timestamp``.
 
     ``source`` is a path, bytes or a binary file object. ``row`` in errors is the 1-based
@@ -58,7 +61,7 @@ def read_parquet(source: Source, *, file: str, sample_rate_hz: float | None = No
             raise RecordingError(f"column {k + 1} has a blank name", file=file,
                                  column=f"#{k + 1}")
     _check_unique_channels(names, file)
-    time_col, channel_cols = _split_columns(names, file)
+    time_col, channel_cols = _split_columns(names, file, time)
     for name, column_type in zip(names, schema.types, strict=True):
         problem = _type_problem(column_type)
         if problem is not None:
@@ -83,7 +86,7 @@ def read_parquet(source: Source, *, file: str, sample_rate_hz: float | None = No
 
     data, t = _arrow_arrays(table, channel_cols, time_col)
     del table
-    return _finish_columns(data, t, names, channel_cols, time_col, rate, file)
+    return _finish_columns(data, t, names, channel_cols, time_col, rate, file, time)
 
 
 def _type_problem(column_type: pa.DataType) -> str | None:

@@ -42,6 +42,10 @@ from .model import RecordingError, _check_unique_channels, check_expansion
 
 #: Time columns of the CSV format and the factor from their unit to seconds.
 TIME_COLUMNS: dict[str, float] = {"t": 1.0, "timestamp": 1e-3}
+#: Units a ``time_unit`` may name and their factor to seconds.
+TIME_UNITS: dict[str, float] = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+#: CSV delimiters that are detected from the header row.
+DELIMITERS = (",", ";", "\t")
 #: Relative tolerance of the uniform-rate check and of the rate agreement check.
 RATE_TOLERANCE = 0.01
 #: Largest uncompressed NPZ member read (guards against zip bombs).
@@ -67,6 +71,30 @@ _WHITESPACE = b" \t\r\n"
 # pass, only a finiteness check when it could overflow (exponent or very long digits).
 _PLAIN_CELL = r"[ \t]*[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?[ \t]*"
 _RISKY = re.compile(r"[eE]|[0-9]{300}")
+
+
+@dataclass(frozen=True)
+class TimeSpec:
+    """How to find a table's time base: the time ``column`` (default ``t`` in seconds or
+    ``timestamp`` in milliseconds), its ``unit`` (one of :data:`TIME_UNITS`), and the
+    ``fallback_rate_hz`` of a file that has no time column and no declared rate."""
+
+    column: str | None = None
+    unit: str | None = None
+    fallback_rate_hz: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.unit is not None and self.unit not in TIME_UNITS:
+            raise RecordingError(
+                f"time_unit must be one of {', '.join(TIME_UNITS)}, got {self.unit!r}",
+                field="time_unit")
+        if self.column is not None and (not isinstance(self.column, str)
+                                        or not self.column.strip()):
+            raise RecordingError(f"time_column must be a non-blank column name, got "
+                                 f"{self.column!r}", field="time_column")
+
+
+NO_TIME_SPEC = TimeSpec()
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,13 +125,15 @@ def read_table(
     file: str,
     sample_rate_hz: float | None = None,
     topic: str | None = None,
+    time: TimeSpec = NO_TIME_SPEC,
 ) -> Table:
     """Read ``source`` as the format named by the suffix of ``file``.
 
     .csv, .npz and .parquet are tables; .mcap and .db3 are ROS 2 bag storage files and
     need ``topic`` (without one, the error lists the bag's topics); a .zip is read as a
     zipped ROS 2 bag directory when ``topic`` is given. A ``topic`` for a table format is
-    refused (``field="topic"``).
+    refused (``field="topic"``). ``time`` (CSV and Parquet; NPZ only its fallback rate)
+    says where the time base is.
     """
     suffix = Path(str(file)).suffix.lower()
     if suffix in BAG_SUFFIXES and (topic is not None or suffix != ".zip"):
@@ -120,14 +150,19 @@ def read_table(
             f"a topic applies only to ROS 2 bags ({', '.join(BAG_SUFFIXES)}), not to "
             f"{suffix} files", file=file, field="topic",
         )
+    if suffix not in (".csv", ".parquet") and (time.column or time.unit):
+        which = "time_column" if time.column else "time_unit"
+        raise RecordingError(f"{which} applies to CSV and Parquet files, not to {suffix} "
+                             "files (an NPZ's 't' is in seconds)", file=file, field=which)
     if suffix == ".csv":
-        return read_csv(source, file=file, sample_rate_hz=sample_rate_hz)
+        return read_csv(source, file=file, sample_rate_hz=sample_rate_hz, time=time)
     if suffix == ".npz":
-        return read_npz(source, file=file, sample_rate_hz=sample_rate_hz)
+        return read_npz(source, file=file,
+                        sample_rate_hz=sample_rate_hz or time.fallback_rate_hz)
     if suffix == ".parquet":
         from .parquet import read_parquet
 
-        return read_parquet(source, file=file, sample_rate_hz=sample_rate_hz)
+        return read_parquet(source, file=file, sample_rate_hz=sample_rate_hz, time=time)
     raise RecordingError(
         f"unsupported file type {suffix or '(no suffix)'!r}; expected one of "
         f"{', '.join(SUFFIXES + BAG_SUFFIXES)} (a .zip as a ROS 2 bag with a topic)",
@@ -138,8 +173,11 @@ def read_table(
 # --------------------------------------------------------------------------- CSV
 
 
-def read_csv(source: Source, *, file: str, sample_rate_hz: float | None = None) -> Table:
+def read_csv(source: Source, *, file: str, sample_rate_hz: float | None = None,
+             time: TimeSpec = NO_TIME_SPEC) -> Table:
     """Read a CSV recording: a header row, then one row of numbers per sample.
+
+    The delimiter (``,``, ``;`` or tab) is the one the header row holds most of.
 
     ``source`` is a path, bytes or a binary file object. The fast path parses with
     pyarrow (multi-threaded, every column float64); when pyarrow refuses the file, a
@@ -153,17 +191,20 @@ def read_csv(source: Source, *, file: str, sample_rate_hz: float | None = None) 
         except (OSError, pa.ArrowException) as exc:
             raise RecordingError(f"cannot be read: {exc}", file=file) from None
         with handle:
-            return _read_csv(_FileView(handle, file), rate, file)
-    return _read_csv(memoryview(_read_source(source, file)), rate, file)
+            return _read_csv(_FileView(handle, file), rate, file, time)
+    return _read_csv(memoryview(_read_source(source, file)), rate, file, time)
 
 
-def _read_csv(view: memoryview | _FileView, rate: float | None, file: str) -> Table:
+def _read_csv(view: memoryview | _FileView, rate: float | None, file: str,
+              time: TimeSpec) -> Table:
     end = _content_end(view)
     if end == 0:
         raise RecordingError("file is empty", file=file)
     header_end, body_start = _header_span(view, end)
-    names = _parse_header(bytes(view[:header_end]), file)
-    time_col, channel_cols = _split_columns(names, file)
+    header = bytes(view[:header_end])
+    delimiter = detect_delimiter(header)
+    names = _parse_header(header, file, delimiter)
+    time_col, channel_cols = _split_columns(names, file, time)
     if body_start >= end:
         raise RecordingError("no data rows: the file holds only the header", file=file)
 
@@ -176,7 +217,7 @@ def _read_csv(view: memoryview | _FileView, rate: float | None, file: str) -> Ta
         table = pacsv.read_csv(
             body,
             read_options=pacsv.ReadOptions(column_names=keys, use_threads=True),
-            parse_options=pacsv.ParseOptions(ignore_empty_lines=False),
+            parse_options=pacsv.ParseOptions(delimiter=delimiter, ignore_empty_lines=False),
             convert_options=pacsv.ConvertOptions(
                 column_types=dict.fromkeys(keys, pa.float64()),
                 null_values=[],
@@ -185,11 +226,12 @@ def _read_csv(view: memoryview | _FileView, rate: float | None, file: str) -> Ta
             ),
         )
     except Exception as exc:  # any pyarrow failure: locate it precisely
-        raise _locate_csv_problem(view, body_start, end, names, file, exc) from None
+        raise _locate_csv_problem(view, body_start, end, names, file, exc,
+                                  delimiter) from None
 
     data, t = _arrow_arrays(table, channel_cols, time_col)
     del table
-    return _finish_columns(data, t, names, channel_cols, time_col, rate, file)
+    return _finish_columns(data, t, names, channel_cols, time_col, rate, file, time)
 
 
 def _arrow_arrays(table: Any, channel_cols: list[int],
@@ -208,11 +250,12 @@ def _arrow_arrays(table: Any, channel_cols: list[int],
 
 def _finish_columns(data: np.ndarray, t: np.ndarray | None, names: list[str],
                     channel_cols: list[int], time_col: int | None, rate: float | None,
-                    file: str) -> Table:
+                    file: str, time: TimeSpec = NO_TIME_SPEC) -> Table:
     """Check the samples are finite and build the table (CSV and Parquet alike)."""
     _check_finite(data, [names[c] for c in channel_cols], t, time_col, names, file)
     channels = tuple(names[c] for c in channel_cols)
-    return _columns_table(data, channels, t, None if t is None else names[time_col], rate, file)
+    return _columns_table(data, channels, t, None if t is None else names[time_col], rate,
+                          file, time)
 
 
 def _columns_table(
@@ -222,20 +265,21 @@ def _columns_table(
     time_name: str | None,
     rate: float | None,
     file: str,
+    time: TimeSpec = NO_TIME_SPEC,
 ) -> Table:
     """The table of checked columns, its rate from the time column named ``time_name``
-    (one of :data:`TIME_COLUMNS`) or, without one, from the caller's ``rate``."""
+    (its unit ``time.unit``, else that of :data:`TIME_COLUMNS`) or, without one, from
+    the caller's ``rate`` (else ``time.fallback_rate_hz``)."""
     if t is None:
+        rate = rate if rate is not None else time.fallback_rate_hz
         if rate is None:
             raise RecordingError(
-                "no time column ('t' or 'timestamp') and no sample_rate_hz given",
-                file=file,
-                field="sample_rate_hz",
+                "no time column ('t' or 'timestamp', or name one with time_column) and no "
+                "sample_rate_hz given", file=file, field="sample_rate_hz",
             )
         return _table(data, channels, rate, 0.0)
-    rate, t0 = time_base(
-        t, scale=TIME_COLUMNS[time_name], sample_rate_hz=rate, file=file, column=time_name
-    )
+    scale = TIME_UNITS[time.unit] if time.unit else TIME_COLUMNS.get(time_name, 1.0)
+    rate, t0 = time_base(t, scale=scale, sample_rate_hz=rate, file=file, column=time_name)
     return _table(data, channels, rate, t0)
 
 
@@ -333,7 +377,21 @@ def _header_span(view: memoryview | _FileView, end: int) -> tuple[int, int]:
     return end, end
 
 
-def _parse_header(raw: bytes, file: str) -> list[str]:
+def detect_delimiter(header: bytes) -> str:
+    """The delimiter of a CSV header row: the one of :data:`DELIMITERS` it holds most of
+    outside quotes (``,`` when it holds none, i.e. a single column)."""
+    counts = dict.fromkeys(DELIMITERS, 0)
+    quoted = False
+    for ch in header.decode("utf-8", errors="replace"):
+        if ch == '"':
+            quoted = not quoted
+        elif not quoted and ch in counts:
+            counts[ch] += 1
+    best = max(DELIMITERS, key=lambda d: counts[d])  # ties: the earlier of , ; tab
+    return best if counts[best] else ","
+
+
+def _parse_header(raw: bytes, file: str, delimiter: str = ",") -> list[str]:
     if raw.startswith(b"\xef\xbb\xbf"):
         raw = raw[3:]
     try:
@@ -343,7 +401,7 @@ def _parse_header(raw: bytes, file: str) -> list[str]:
             f"header is not UTF-8 text (bad byte at offset {exc.start})", file=file
         ) from None
     try:
-        rows = list(csv.reader([text], strict=True))
+        rows = list(csv.reader([text], strict=True, delimiter=delimiter))
     except csv.Error as exc:
         raise RecordingError(f"header row cannot be parsed: {exc}", file=file) from None
     if not rows or not rows[0]:
@@ -361,7 +419,19 @@ def _parse_header(raw: bytes, file: str) -> list[str]:
     return names
 
 
-def _split_columns(names: list[str], file: str) -> tuple[int | None, list[int]]:
+def _split_columns(names: list[str], file: str,
+                   time: TimeSpec = NO_TIME_SPEC) -> tuple[int | None, list[int]]:
+    if time.column is not None:
+        wanted = time.column.strip()
+        if wanted not in names:
+            raise RecordingError(
+                f"time_column {wanted!r} is not a column; the file's columns are "
+                f"{', '.join(map(repr, names))}", file=file, field="time_column")
+        time_col = names.index(wanted)
+        channel_cols = [k for k in range(len(names)) if k != time_col]
+        if not channel_cols:
+            raise RecordingError("no channel columns (only a time column)", file=file)
+        return time_col, channel_cols
     time_cols = [k for k, name in enumerate(names) if name in TIME_COLUMNS]
     if len(time_cols) > 1:
         raise RecordingError(
@@ -385,7 +455,7 @@ def _fill(out: np.ndarray, column: pa.ChunkedArray) -> None:
 
 def _locate_csv_problem(
     view: memoryview | _FileView, body_start: int, end: int, names: list[str], file: str,
-    exc: Exception,
+    exc: Exception, delimiter: str = ",",
 ) -> RecordingError:
     """The slow precise pass: the first problem of the body, with its row and column.
 
@@ -394,7 +464,8 @@ def _locate_csv_problem(
     reported, whatever its kind. Plain rows are recognised by one regex per line.
     """
     ncols = len(names)
-    plain = re.compile(rf"{_PLAIN_CELL}(?:,{_PLAIN_CELL}){{{ncols - 1}}}", re.ASCII)
+    sep = re.escape(delimiter)
+    plain = re.compile(rf"{_PLAIN_CELL}(?:{sep}{_PLAIN_CELL}){{{ncols - 1}}}", re.ASCII)
     lines = io.TextIOWrapper(
         io.BytesIO(bytes(view[body_start:end])),
         encoding="utf-8",
@@ -404,25 +475,30 @@ def _locate_csv_problem(
     for row, line in enumerate(lines, start=1):
         line = line.rstrip("\r\n")
         if plain.fullmatch(line) and (
-            not _RISKY.search(line) or all(map(math.isfinite, map(float, line.split(","))))
+            not _RISKY.search(line)
+            or all(map(math.isfinite, map(float, line.split(delimiter))))
         ):
             continue
-        problem = _row_problem(line, row, names, file)
+        problem = _row_problem(line, row, names, file, delimiter)
         if problem is not None:
             return problem
     return RecordingError(f"cannot be parsed as CSV: {_shorten(str(exc), 200)}", file=file)
 
 
-def _row_problem(line: str, row: int, names: list[str], file: str) -> RecordingError | None:
+def _row_problem(line: str, row: int, names: list[str], file: str,
+                 delimiter: str = ",") -> RecordingError | None:
     if not line:
         return RecordingError("blank line", file=file, row=row)
     try:
-        cells = next(csv.reader([line]))
+        cells = next(csv.reader([line], delimiter=delimiter))
     except csv.Error as err:
         return RecordingError(f"malformed CSV: {err}", file=file, row=row)
     if len(cells) != len(names):
+        shown = "tab" if delimiter == "\t" else repr(delimiter)
         return RecordingError(
-            f"found {len(cells)} fields, the header has {len(names)}", file=file, row=row
+            f"found {len(cells)} fields separated by {shown}, the header has {len(names)} "
+            f"({', '.join(map(repr, names))}); every row needs one value per column",
+            file=file, row=row,
         )
     for name, cell in zip(names, cells, strict=True):
         if _NUMBER.fullmatch(cell) is None:

@@ -37,7 +37,7 @@ def test_upload_list_get_relabel_delete_and_idempotent_reupload(service):
                                         {"label": "snap", "index": 50}]
     out_of_range = client.patch(f"/v1/recordings/{rec['id']}", headers=auth,
                                 json={"events": [{"label": "snap", "index": 500}]})
-    assert out_of_range.status_code == 422 and out_of_range.json()["field"] == "events[0]"
+    assert out_of_range.status_code == 422 and out_of_range.json()["field"] == "events[0].index"
     assert client.delete(f"/v1/recordings/{rec['id']}", headers=auth).status_code == 204
     assert client.get(f"/v1/recordings/{rec['id']}", headers=auth).status_code == 404
 

@@ -275,8 +275,6 @@ LABEL_CASES = [
     ("entry-not-object", [entry(), 3], LABELS_FILE, dict(field="[1]")),
     ("missing-file", [{"group": "g", "events": []}], LABELS_FILE, dict(field="[0].file")),
     ("missing-group", [{"file": "a.csv", "events": []}], LABELS_FILE, dict(field="[0].group")),
-    ("missing-events", [{"file": "a.csv", "group": "g"}], LABELS_FILE,
-     dict(field="[0].events")),
     ("unknown-key", [entry(evnts=[])], LABELS_FILE, dict(field="[0].evnts")),
     ("file-not-string", [entry(file=["a.csv"])], LABELS_FILE, dict(field="[0].file")),
     ("file-empty", [entry(file="")], LABELS_FILE, dict(field="[0].file")),
@@ -295,13 +293,13 @@ LABEL_CASES = [
      LABELS_FILE, dict(field="[1].events[0]")),
     ("event-neither", [entry(events=[ev(index=1), ev()])], LABELS_FILE,
      dict(field="[0].events[1]")),
-    ("event-both", [entry(events=[ev(index=1, t=0.01)])], LABELS_FILE,
+    ("event-both-disagree", [entry(events=[ev(index=1, t=0.016)])], LABELS_FILE,
      dict(field="[0].events[0]")),
     ("event-no-label", [entry(events=[{"index": 1}])], LABELS_FILE,
      dict(field="[0].events[0].label")),
     ("event-label-number", [entry(events=[ev(label=1, index=1)])], LABELS_FILE,
      dict(field="[0].events[0].label")),
-    ("event-unknown-key", [entry(events=[ev(index=1, idx=2)])], LABELS_FILE,
+    ("event-attribute-not-scalar", [entry(events=[ev(index=1, idx=[2])])], LABELS_FILE,
      dict(field="[0].events[0].idx")),
     ("index-float", [entry(events=[ev(index=1.0)])], LABELS_FILE,
      dict(field="[0].events[0].index")),
@@ -340,7 +338,7 @@ LABEL_CASES = [
     ("rate-disagrees-with-time", [entry(sample_rate_hz=250)], LABELS_FILE,
      dict(field="[0].sample_rate_hz")),
     ("channels-differ", [entry(), entry("other.csv")], "other.csv", {}),
-    ("rates-differ", [entry(), entry("fast.csv")], "fast.csv", dict(field="sample_rate_hz")),
+    ("rates-differ", [entry(), entry("fast.csv")], LABELS_FILE, dict(field="[1].resample")),
     ("bad-cell-in-listed-csv", [entry(), entry("bad.csv")], "bad.csv",
      dict(row=2, column="fy")),
 ]
@@ -374,7 +372,7 @@ def test_load_recording_fields_are_relative_to_the_entry():
         (dict(group="g", events=[ev(index=N_A)]), "events[0].index"),
         (dict(group="g", events=[ev(t=9.0)]), "events[0].t"),
         (dict(group="g", events=[], sample_rate_hz=10), "sample_rate_hz"),
-        (dict(group="g", events=None), "events"),
+        (dict(group="g", events="snap"), "events"),
     ]
     for kwargs, field in cases:
         with pytest.raises(RecordingError) as info:
