@@ -7,15 +7,18 @@ from contextlib import asynccontextmanager
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response
+from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from api import deps
+from api.errors import Conflict
 from api.openapi import multipart_body
 from api.uploads.multipart import FormLimits, parse_form
 from core.suggestions import MAX_SUGGESTIONS
 
-from . import repository, service, viewer
+from . import export, repository, service, viewer
 from .schemas import (
+    DatasetCounts,
     DatasetCreate,
     DatasetOut,
     ImportOut,
@@ -65,15 +68,59 @@ def create_dataset(body: DatasetCreate, ws: deps.CurrentWorkspace,
     return service.create_dataset(db, ws.id, body)
 
 
+#: recordings per page of ``GET /v1/datasets/{id}/recordings`` by default, and at most
+PAGE_DEFAULT, PAGE_MAX = 500, 1000
+
+
+def summarised(db, workspace_id: str, rows: list, dataset_id: str | None = None
+               ) -> list[DatasetOut]:
+    """The datasets with their counts of recordings, groups and events per label."""
+    counts = repository.summaries(db, workspace_id, dataset_id)
+    return [DatasetOut.model_validate(row).model_copy(
+        update={"counts": DatasetCounts(**counts.get(row.id, {}))}) for row in rows]
+
+
 @router.get("/datasets", response_model=list[DatasetOut], responses=ERRORS)
 def list_datasets(ws: deps.CurrentWorkspace, db: deps.DbSession):
-    return repository.datasets(db, ws.id)
+    """The workspace's datasets with their counts."""
+    return summarised(db, ws.id, repository.datasets(db, ws.id))
 
 
 @router.get("/datasets/{dataset_id}", response_model=DatasetOut, responses=ERRORS)
 def get_dataset(dataset_id: str, ws: deps.CurrentWorkspace,
                 db: deps.DbSession):
-    return repository.dataset(db, ws.id, dataset_id)
+    """The dataset with its counts of recordings, groups and events per label."""
+    return summarised(db, ws.id, [repository.dataset(db, ws.id, dataset_id)], dataset_id)[0]
+
+
+@router.delete("/datasets/{dataset_id}", status_code=204, responses=ERRORS)
+def delete_dataset(dataset_id: str, ws: deps.CurrentWorkspace, db: deps.DbSession):
+    """Delete the dataset and its recordings (409 while a queued or running job uses it).
+    Its jobs and models stay; stored files no row refers to any more are swept."""
+    row = repository.dataset(db, ws.id, dataset_id)
+    busy = [job.id for job in repository.active_jobs(db, ws.id, row.id)]
+    if busy:
+        raise Conflict(f"{len(busy)} queued or running job(s) use this dataset "
+                       f"({', '.join(busy)}); cancel them (POST /v1/jobs/{{id}}/cancel) or "
+                       "wait until they end", field="dataset_id", job_ids=busy)
+    db.delete(row)
+    return Response(status_code=204)
+
+
+@router.get("/datasets/{dataset_id}/export", response_class=StreamingResponse,
+            responses={**ERRORS, 200: {"content": {"application/zip": {}},
+                                       "description": "the folder format, zipped"}})
+def export_dataset(dataset_id: str, ws: deps.CurrentWorkspace, db: deps.DbSession,
+                   store: deps.Store):
+    """The dataset as a zip of the folder format (labels.json and the files as uploaded,
+    attributes kept): importing it gives the same recordings (same sha256 and labels)."""
+    dataset = repository.dataset(db, ws.id, dataset_id)
+    rows = repository.recordings(db, ws.id, dataset_id)
+    db.commit()  # SQLite: no lock held while the zip is written
+    name = "".join(c if c.isalnum() or c in "._-" else "_" for c in dataset.name)
+    return StreamingResponse(export.chunks(export.export_zip(store, rows)),
+                             media_type="application/zip", headers={
+                                 "Content-Disposition": f'attachment; filename="{name}.zip"'})
 
 
 @router.post("/datasets/{dataset_id}/recordings", status_code=201,
@@ -97,11 +144,21 @@ async def upload_recording(dataset_id: str, request: Request, response: Response
 
 
 @router.get("/datasets/{dataset_id}/recordings", response_model=list[RecordingOut],
-            responses=ERRORS)
-def list_recordings(dataset_id: str, ws: deps.CurrentWorkspace,
-                    db: deps.DbSession):
+            responses={**ERRORS, 200: {"description": "a page of recordings", "headers": {
+                "X-Next-Cursor": {"schema": {"type": "string"}, "description":
+                                  "the cursor of the next page (absent on the last)"}}}})
+def list_recordings(dataset_id: str, response: Response, ws: deps.CurrentWorkspace,
+                    db: deps.DbSession,
+                    limit: Annotated[int, Query(ge=1, le=PAGE_MAX)] = PAGE_DEFAULT,
+                    cursor: Annotated[str | None, Query(max_length=36)] = None):
+    """The dataset's recordings in upload order, ``limit`` per page; the
+    ``X-Next-Cursor`` header gives the ``cursor`` of the next page."""
     repository.dataset(db, ws.id, dataset_id)
-    return repository.recordings(db, ws.id, dataset_id)
+    rows, following = repository.recordings_page(db, ws.id, dataset_id, limit=limit,
+                                                 cursor=cursor)
+    if following is not None:
+        response.headers["X-Next-Cursor"] = following
+    return rows
 
 
 @router.get("/recordings/{recording_id}", response_model=RecordingOut, responses=ERRORS)

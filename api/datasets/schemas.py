@@ -21,6 +21,14 @@ class DatasetCreate(BaseModel):
     sample_rate_hz: float | None = Field(default=None, gt=0)
 
 
+class DatasetCounts(BaseModel):
+    """What a dataset holds: recordings, distinct groups, events per label."""
+
+    recordings: int = 0
+    groups: int = 0
+    events: dict[str, int] = Field(default_factory=dict)
+
+
 class DatasetOut(BaseModel):
     model_config = ConfigDict(from_attributes=True)
 
@@ -29,6 +37,7 @@ class DatasetOut(BaseModel):
     channels: list[str] | None
     sample_rate_hz: float | None
     created_at: datetime
+    counts: DatasetCounts = Field(default_factory=lambda: DatasetCounts())
 
 
 class Event(BaseModel):

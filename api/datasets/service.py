@@ -22,7 +22,7 @@ from api.uploads.multipart import UploadedFile
 from api.uploads.zipimport import open_zip_safely
 from core.recordings import LABELS_FILE, RecordingError, load_recording
 from core.recordings import Recording as CoreRecording
-from core.recordings.folder import load_archive
+from core.recordings.folder import entry_options, load_archive
 from core.recordings.labels import (
     check_attributes,
     event_dicts,
@@ -172,7 +172,7 @@ def put_array(store: ArtifactStore, rec: CoreRecording) -> Blob:
 
 def add_recording(session: Session, store: ArtifactStore, dataset: Dataset,
                   rec: CoreRecording, *, sha256: str, fmt: str, original_name: str | None,
-                  store_raw) -> Recording:
+                  store_raw, read_options: dict | None = None) -> Recording:
     """Store the raw bytes (``store_raw()``) and the array, then add the row."""
     store_raw()
     array = put_array(store, rec)
@@ -183,7 +183,8 @@ def add_recording(session: Session, store: ArtifactStore, dataset: Dataset,
     row = Recording(workspace_id=dataset.workspace_id, dataset_id=dataset.id, sha256=sha256,
                     format=fmt, array_sha256=array.sha256, group=rec.group,
                     events=event_dicts(rec.events), attributes=dict(rec.attributes),
-                    t0=rec.t0, n_samples=rec.n_samples, channels=list(rec.channels),
+                    t0=rec.t0, read_options=read_options or {},
+                    n_samples=rec.n_samples, channels=list(rec.channels),
                     sample_rate_hz=rec.sample_rate_hz, original_name=original_name)
     session.add(row)
     session.flush()
@@ -199,15 +200,16 @@ def ingest_upload(session: Session, store: ArtifactStore, dataset: Dataset,
     name = upload.filename or f"upload{suffix}"
     if PurePosixPath(name).suffix.lower() != suffix:
         name = f"{name}{suffix}"
-    rec = parse_recording(upload.temp_path, name=name, values=decode_fields(fields),
-                          dataset=dataset, topic=topic)
+    values = decode_fields(fields)
+    rec = parse_recording(upload.temp_path, name=name, values=values, dataset=dataset,
+                          topic=topic)
     existing = repository.recording_with_content(session, dataset.id, upload.sha256)
     if existing is not None:
         check_same(existing, rec, name)
         return existing, False
     row = add_recording(
         session, store, dataset, rec, sha256=upload.sha256, fmt=FORMATS[suffix],
-        original_name=upload.filename,
+        original_name=upload.filename, read_options=entry_options(values),
         store_raw=lambda: store.commit_temp(upload.temp_path, upload.sha256, upload.size))
     return row, True
 
@@ -268,7 +270,7 @@ def import_archive(session: Session, store: ArtifactStore, dataset: Dataset,
         except RecordingError as exc:
             raise as_problem(exc) from None
     existing_rows = {}
-    for file, raw, rec in listed:
+    for file, raw, rec, _ in listed:
         check_against(dataset, rec, file)
         sha = hashlib.sha256(raw).hexdigest()
         existing = repository.recording_with_content(session, dataset.id, sha)
@@ -276,14 +278,14 @@ def import_archive(session: Session, store: ArtifactStore, dataset: Dataset,
             check_same(existing, rec, file)  # every one before anything is stored
             existing_rows[file] = existing
     rows, created = [], 0
-    for file, raw, rec in listed:
+    for file, raw, rec, options in listed:
         if file in existing_rows:
             rows.append(existing_rows[file])
             continue
         sha = hashlib.sha256(raw).hexdigest()
         fmt = FORMATS[PurePosixPath(file).suffix.lower()]
         rows.append(add_recording(session, store, dataset, rec, sha256=sha, fmt=fmt,
-                                  original_name=file,
+                                  original_name=file, read_options=options,
                                   store_raw=lambda raw=raw: store.put_bytes(raw)))
         created += 1
     return rows, created

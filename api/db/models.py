@@ -169,6 +169,10 @@ class Recording(Base):
     attributes: Mapped[dict[str, Any]] = mapped_column(default=dict,
                                                        server_default=text("'{}'"))
     t0: Mapped[float] = mapped_column(Float, default=0.0, server_default=text("0"))
+    #: how the file was read (sample_rate_hz, time_column, time_unit, channel_map,
+    #: resample as given), so that an export imports back to the same recording
+    read_options: Mapped[dict[str, Any]] = mapped_column(default=dict,
+                                                         server_default=text("'{}'"))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
     workspace: Mapped[Workspace] = relationship()
@@ -199,8 +203,9 @@ class Job(Base):
     id: Mapped[str] = mapped_column(String(36), primary_key=True, default=new_id)
     workspace_id: Mapped[str] = mapped_column(
         String(36), ForeignKey("workspaces.id", ondelete="CASCADE"))
-    dataset_id: Mapped[str] = mapped_column(
-        String(36), ForeignKey("datasets.id", ondelete="RESTRICT"), index=True)
+    #: None once the dataset is deleted (the job, its result and its models stay)
+    dataset_id: Mapped[str | None] = mapped_column(
+        String(36), ForeignKey("datasets.id", ondelete="SET NULL"), index=True)
     model_name: Mapped[str] = mapped_column(String(100))
     spec: Mapped[dict[str, Any]] = mapped_column()
     status: Mapped[str] = mapped_column(String(16), default="queued")

@@ -75,6 +75,14 @@ def cancel_job(job_id: str, request: Request, ws: deps.CurrentWorkspace, db: dep
     return service.views(db, [job])[0]
 
 
+@router.delete("/jobs/{job_id}", status_code=204, responses=ERRORS)
+def delete_job(job_id: str, ws: deps.CurrentWorkspace, db: deps.DbSession):
+    """Delete a finished job (409 while it is queued or running, or while a model
+    version it made exists)."""
+    service.delete_job(db, repository.job(db, ws.id, job_id))
+    return Response(status_code=204)
+
+
 @router.get("/jobs/{job_id}/results", responses={**ERRORS, 200: {
     "content": {"application/json": {"schema": {"type": "object", "title": "JobResult"}}},
     "description": "the job result (SPEC §5): stages, split, warnings, selected, model"}})

@@ -68,7 +68,7 @@ class Timings(BaseModel):
 
 class JobOut(BaseModel):
     id: str
-    dataset_id: str
+    dataset_id: str | None = Field(description="None once the dataset was deleted")
     model_name: str
     status: Literal["queued", "running", "succeeded", "failed", "cancelled"]
     spec: dict[str, Any]

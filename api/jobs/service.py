@@ -190,3 +190,25 @@ class JobEvents:
 
     def cancelled(self, unit_ids: list[str]) -> None:
         """A job was cancelled; ``unit_ids`` may still sit in the broker's queue."""
+
+
+def delete_job(session: Session, job: Job) -> None:
+    """Delete a finished job with its units and webhook deliveries (409 while it is
+    queued or running, or while a model version it made exists: delete that first).
+    Its stored results are swept once no row refers to them."""
+    from sqlalchemy import select
+
+    from api.db import Model, ModelVersion
+
+    if job.status not in FINAL_STATUSES:
+        raise Conflict(f"the job is {job.status}; only a finished job can be deleted "
+                       f"(cancel it first: POST /v1/jobs/{job.id}/cancel)",
+                       status_of_job=job.status)
+    made = session.execute(select(Model.name, ModelVersion.version).join(
+        Model, Model.id == ModelVersion.model_id).where(ModelVersion.job_id == job.id)).first()
+    if made is not None:
+        raise Conflict(f"version {made.version} of model {made.name!r} was made by this job; "
+                       f"delete it first (DELETE /v1/models/{made.name}/versions/"
+                       f"{made.version})", model=made.name, version=made.version)
+    session.delete(job)
+    session.flush()

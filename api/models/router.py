@@ -71,6 +71,25 @@ def put_alias(name: ModelName, alias: Annotated[str, Path(pattern=ALIAS)], body:
     return service.set_alias(db, repository.model(db, ws.id, name), alias, body.version)
 
 
+@router.delete("/models/{name}/aliases/{alias}", status_code=204,
+               responses={**ERRORS, 409: PROBLEM})
+def delete_alias(name: ModelName, alias: Annotated[str, Path(pattern=ALIAS)],
+                 ws: deps.CurrentWorkspace, db: deps.DbSession):
+    """Delete the alias (its version stays)."""
+    service.delete_alias(db, repository.model(db, ws.id, name), alias)
+    return Response(status_code=204)
+
+
+@router.delete("/models/{name}/versions/{version}", status_code=204,
+               responses={**ERRORS, 409: PROBLEM})
+def delete_version(name: ModelName, version: str, ws: deps.CurrentWorkspace,
+                   db: deps.DbSession):
+    """Delete a version (409 while an alias points at it)."""
+    model = repository.model(db, ws.id, name)
+    service.delete_version(db, model, repository.version(db, model, version))
+    return Response(status_code=204)
+
+
 @router.post("/models/{name}/versions/{version}/detect", response_model=DetectOut,
              responses={**ERRORS, 413: PROBLEM, 415: PROBLEM},
              openapi_extra=multipart_body("DetectUpload"))

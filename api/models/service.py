@@ -11,7 +11,7 @@ from sqlalchemy.orm import Session
 from api.datasets.service import as_problem, decode_fields, upload_suffix
 from api.db import Model, ModelAlias, ModelVersion, Recording
 from api.db.models import utcnow
-from api.errors import Unprocessable
+from api.errors import Conflict, NotFound, Unprocessable
 from api.storage import ArtifactStore
 from api.uploads.multipart import UploadedFile
 from core.bundle import read_bundle
@@ -106,3 +106,25 @@ def detect_stored(store: ArtifactStore, model: Model, row: ModelVersion,
     except ValueError as exc:
         raise Unprocessable(str(exc), field="recording") from None
     return DetectOut(model=model.name, version=row.version, **found)
+
+
+def delete_version(session: Session, model: Model, row: ModelVersion) -> None:
+    """Delete a version (409 while an alias points at it); its bundle is swept once no
+    row refers to it. The numbering goes on: a later version never reuses the number."""
+    pointing = sorted(a.alias for a in repository.aliases(session, [model.id])
+                      if a.version == row.version)
+    if pointing:
+        raise Conflict(f"alias(es) {', '.join(pointing)} point at version {row.version}; "
+                       f"move or delete them first (DELETE /v1/models/{model.name}/aliases/"
+                       f"{pointing[0]})", aliases=pointing)
+    session.delete(row)
+    session.flush()
+
+
+def delete_alias(session: Session, model: Model, alias: str) -> None:
+    """Delete an alias (404 if the model has none of that name)."""
+    row = session.get(ModelAlias, (model.id, alias))
+    if row is None:
+        raise NotFound(f"model {model.name!r} has no alias {alias!r}")
+    session.delete(row)
+    session.flush()

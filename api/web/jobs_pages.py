@@ -89,7 +89,8 @@ def _job(db, web, job_id: str):
 @router.get("/jobs/{job_id}")
 def job_page(job_id: str, request: Request, web: Web, db: deps.DbSession):
     job, view = _job(db, web, job_id)
-    dataset = datasets.dataset(db, web.workspace.id, job.dataset_id)
+    dataset = (None if job.dataset_id is None  # the dataset was deleted since
+               else datasets.dataset(db, web.workspace.id, job.dataset_id))
     model = _registered(db, job) if job.status == "succeeded" else None
     return render(request, "job.html", web, job=view, dataset=dataset, final=FINAL,
                   model=model)

@@ -194,13 +194,14 @@ def load_folder(directory: str | Path) -> Dataset:
 
 def load_archive(labels: bytes, member: Callable[[str], bytes | None],
                  name: str = "archive", target_rate_hz: float | None = None,
-                 ) -> list[tuple[str, bytes, Recording]]:
+                 ) -> list[tuple[str, bytes, Recording, dict]]:
     """The folder format from an archive (a bulk upload): ``labels`` is labels.json's
     bytes, ``member(file)`` a listed file's bytes or None if the archive lacks it.
     ``target_rate_hz`` is the dataset's rate (default: the first recording's).
 
-    Returns ``(file, raw bytes, recording)`` per listed file, validated exactly as
-    :func:`load_folder` does (and the recordings must form one :class:`Dataset`).
+    Returns ``(file, raw bytes, recording, reading options)`` per listed file (the
+    options as :func:`entry_options` gives them), validated exactly as :func:`load_folder`
+    does (and the recordings must form one :class:`Dataset`).
     """
     raw: dict[str, bytes] = {}
 
@@ -212,9 +213,18 @@ def load_archive(labels: bytes, member: Callable[[str], bytes | None],
         raw[file] = data
         return data
 
-    recordings = _load_listed(_parse_labels(labels), source, target_rate_hz)
+    entries = _parse_labels(labels)
+    recordings = _load_listed(entries, source, target_rate_hz)
     Dataset(tuple(recordings), name=name)  # shared channels and rate, or a clear error
-    return [(r.name, raw[r.name], r) for r in recordings]
+    return [(r.name, raw[r.name], r, entry_options(e))
+            for r, e in zip(recordings, entries, strict=True)]
+
+
+def entry_options(entry: Mapping) -> dict:
+    """How a labels entry (or decoded upload) says to read its file: ``sample_rate_hz`` and
+    the :data:`~core.recordings.options.OPTION_KEYS` it gives (what an export writes back)."""
+    return {key: entry[key] for key in ("sample_rate_hz", *sorted(OPTION_KEYS))
+            if entry.get(key) is not None}
 
 
 def _load_listed(entries: list, source_of: Callable[[str, int], Source],
