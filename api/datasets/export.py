@@ -52,12 +52,17 @@ def export_zip(store: ArtifactStore, rows: Sequence[Recording]) -> IO[bytes]:
 
 def entry_of(row: Recording, name: str, raw: bool) -> dict:
     """The labels.json entry of a stored recording: group, reading options, attributes
-    (as the entry's own keys) and events (their attributes as the events' own keys)."""
+    (as the entry's own keys) and events (their attributes as the events' own keys; by
+    ``t`` for a resampled file, else by ``index``)."""
     options = dict(row.read_options or {}) if raw else {}
     if "sample_rate_hz" not in options and not options.get("resample"):
         options["sample_rate_hz"] = row.sample_rate_hz
-    events = [{**e.get("attributes", {}), "label": e["label"], "index": e["index"]}
-              for e in row.events]
+    # a resampled file's events go back as times: its own samples are not the stored ones,
+    # and a time maps back to the same stored sample however the rates compare
+    resampled = bool(options.get("resample"))
+    events = [{**e.get("attributes", {}), "label": e["label"],
+               **({"t": e["index"] / row.sample_rate_hz} if resampled
+                  else {"index": e["index"]})} for e in row.events]
     return {"file": name, "group": row.group, **options, **(row.attributes or {}),
             "events": events}
 
