@@ -216,3 +216,75 @@ def test_transient_detect_offline_reports_what_the_server_does(registered, tmp_p
     missing = subprocess.run([TRANSIENT, "detect", str(tmp_path / "none.zip"),
                               str(folder / entry["file"])], capture_output=True, text=True)
     assert missing.returncode == 2 and "none.zip" in missing.stderr
+
+
+def test_lifecycle_deletes_through_the_client(registered, tmp_path):
+    """Runs last (it deletes v1): versions pinned by an alias, jobs that made a version or
+    still run, and datasets a queued job uses answer 409; then each goes, others' are 404,
+    and the sweeper frees what no row refers to any more."""
+    import zipfile
+
+    from api.client import ApiError, Client
+    from api.datasets.service import referenced_blobs
+
+    app, client, a, b, job, _ = registered
+    dataset_id = job["dataset_id"]
+    with transaction(make_sessionmaker(app.state.engine)) as s:  # a finished job, no version
+        done = s.get(Job, job["id"])
+        twin = Job(**{c.name: getattr(done, c.name) for c in Job.__table__.columns
+                      if c.name != "id"})
+        s.add(twin)
+        s.flush()
+        twin_id = twin.id
+
+    def session_client(auth):
+        return Client("http://testserver", auth["Authorization"].split()[1],
+                      transport=client._transport, retries=0)
+
+    def refused(call, *args) -> ApiError:
+        with pytest.raises(ApiError) as info:
+            call(*args)
+        return info.value
+
+    with session_client(a) as c, session_client(b) as other:
+        c.set_alias("snap", "production", 1)
+        pinned = refused(c.delete_version, "snap", 1)
+        assert pinned.status == 409 and "production" in pinned.detail
+        made = refused(c.delete_job, job["id"])
+        assert made.status == 409 and "version 1 of model 'snap'" in made.detail
+        assert refused(other.delete_alias, "snap", "production").status == 404
+        assert refused(other.delete_version, "snap", 1).status == 404
+        c.delete_alias("snap", "production")
+        assert refused(c.delete_alias, "snap", "production").status == 404
+        c.delete_version("snap", 1)
+        assert refused(c.version, "snap", 1).status == 404
+        assert 1 not in [v.version for v in c.versions("snap")]
+        assert refused(other.delete_job, job["id"]).status == 404
+        c.delete_job(job["id"])
+        assert refused(c.job, job["id"]).status == 404
+
+        queued = c.submit_job(dataset_id, "snap", profile="quick", model_name="other")
+        busy = refused(c.delete_dataset, dataset_id)
+        assert busy.status == 409 and queued.id in busy.detail
+        running = refused(c.delete_job, queued.id)
+        assert running.status == 409 and "only a finished job" in running.detail
+        c.cancel_job(queued.id)
+        c.delete_job(queued.id)
+
+        out = c.export_dataset(dataset_id, tmp_path / "export.zip")
+        with zipfile.ZipFile(out) as z:
+            assert len(json.loads(z.read("labels.json"))) == 12
+        shas = [r.sha256 for r in c.recordings(dataset_id)]
+        assert refused(other.delete_dataset, dataset_id).status == 404
+        c.delete_dataset(dataset_id)
+        assert refused(c.dataset, dataset_id).status == 404
+        # the other versions' jobs stay, without their dataset
+        assert c.job(twin_id).dataset_id is None
+        assert all(j.dataset_id is None for j in c.jobs())
+        c.delete_job(twin_id)
+
+    with transaction(make_sessionmaker(app.state.engine)) as s:
+        keep = referenced_blobs(s)
+    removed = app.state.store.sweep(keep, older_than_s=-1)
+    assert set(shas) <= set(removed)
+    assert not any(app.state.store.path_of(sha).exists() for sha in shas)
