@@ -70,8 +70,10 @@ PROBLEM_SCHEMA: dict[str, Any] = {
 }
 
 _FILE = {"type": "string", "format": "binary"}
-_EVENTS = {"type": "string", "description": "JSON array of events `{label, index}` or "
-                                            "`{label, t}` (seconds from the first sample)",
+_EVENTS = {"type": "string", "description": "JSON array of events `{label, index}`, "
+                                            "`{label, t}` (seconds from the first sample) "
+                                            "or both (within half a sample); other keys "
+                                            "are kept as the event's attributes",
            "examples": ['[{"label": "snap", "index": 612}]']}
 _TOPIC = {"type": "string", "description": "ROS 2 bags and MCAP files: the topic to read "
                                            "(WrenchStamped → Fx..Tz, JointState → effort)"}
@@ -87,9 +89,10 @@ MULTIPART_SCHEMAS: dict[str, dict[str, Any]] = {
                                                       "recorded with (splits are by group)",
                       "examples": ["part03"]},
             "events": _EVENTS,
+            # no examples on the optional fields: Swagger's "Try it out" would send them
             "attributes": {"type": "string", "description": "JSON object of scalars kept "
-                                                           "with the recording",
-                           "examples": ['{"operator": "anna"}']},
+                                                           "with the recording, e.g. "
+                                                           '`{"operator": "anna"}`'},
             "sample_rate_hz": {"type": "string", "description": "the file's rate in Hz (a "
                                                                "number), when it has no "
                                                                "time column"},
@@ -100,8 +103,9 @@ MULTIPART_SCHEMAS: dict[str, dict[str, Any]] = {
                           "description": "CSV: the time column's unit"},
             "channel_map": {"type": "string", "description": "JSON object, file column → "
                                                             "dataset channel: selects, "
-                                                            "renames and reorders",
-                            "examples": ['{"force_z": "Fz", "torque_y": "Ty"}']},
+                                                            "renames and reorders, e.g. "
+                                                            '`{"force_z": "Fz", '
+                                                            '"torque_y": "Ty"}`'},
             "resample": {"type": "boolean", "description": "resample a file at another "
                                                           "rate to the dataset's"},
         },

@@ -72,7 +72,7 @@ MAX_GROUP = 200
 def decode_fields(fields: dict[str, str]) -> dict:
     """An upload's text form fields as the values of a labels.json entry: ``events``,
     ``attributes`` and ``channel_map`` are JSON, ``sample_rate_hz`` a number, ``resample``
-    a boolean (true/false/1/0/yes/no); blank fields count as absent."""
+    a boolean (true/false/1/0/yes/no, "null" for unset); blank fields count as absent."""
     values: dict = {}
     for key in ("group", "time_column", "time_unit"):
         if (fields.get(key) or "").strip():
@@ -95,8 +95,8 @@ def decode_fields(fields: dict[str, str]) -> dict:
             raise Unprocessable(f"sample_rate_hz must be a number of Hz, got "
                                 f"{fields['sample_rate_hz'][:40]!r}",
                                 field="sample_rate_hz") from None
-    if (fields.get("resample") or "").strip():
-        flag = fields["resample"].strip().lower()
+    flag = (fields.get("resample") or "").strip().lower()
+    if flag and flag != "null":  # Swagger's form sends an unset boolean as "null"
         if flag not in _BOOLEANS:
             raise Unprocessable(f"resample must be true or false, got "
                                 f"{fields['resample'][:40]!r}", field="resample")
