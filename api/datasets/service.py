@@ -57,9 +57,17 @@ def upload_suffix(upload: UploadedFile, topic: str | None) -> str:
     if suffix not in FORMATS:
         suffix = CONTENT_TYPES.get((upload.content_type or "").split(";")[0].strip(), suffix)
     if suffix not in FORMATS or (suffix == ".zip" and not topic):
+        if suffix == ".zip":
+            found = "a .zip without a topic (a zip of the folder format goes to …/import)"
+        elif suffix:
+            found = f"a {suffix!r} file"
+        else:
+            found = (f"no file name suffix and the content type "
+                     f"{upload.content_type or '(none)'!r}")
         raise UnsupportedMediaType(
-            f"unsupported recording type {suffix or upload.content_type or 'unknown'!r}; "
-            "send .csv, .npz, .parquet, or a ROS 2 bag (.mcap, .db3, or a zipped bag "
+            f"cannot tell the recording's format from {found}; expected a file name ending "
+            "in .csv, .npz or .parquet (or the content type text/csv or "
+            "application/vnd.apache.parquet), or a ROS 2 bag (.mcap, .db3, or a zipped bag "
             "directory) with a topic", field="file")
     return suffix
 
@@ -149,7 +157,9 @@ def check_against(dataset: Dataset, rec: CoreRecording, name: str) -> None:
     """A recording must have the dataset's channels and rate (once it has them)."""
     if dataset.channels is not None and list(rec.channels) != list(dataset.channels):
         raise Unprocessable(f"channels {list(rec.channels)} differ from the dataset's "
-                            f"{list(dataset.channels)}", file=name, field="channels")
+                            f"{list(dataset.channels)}; map the file's columns to them with "
+                            "channel_map (a JSON object, file column → dataset channel)",
+                            file=name, field="channels")
     if dataset.sample_rate_hz is not None and rec.sample_rate_hz != dataset.sample_rate_hz:
         raise Unprocessable(f"sample rate {rec.sample_rate_hz} Hz differs from the dataset's "
                             f"{dataset.sample_rate_hz} Hz", file=name, field="sample_rate_hz")

@@ -197,7 +197,8 @@ class Dataset:
             if rec.channels != first.channels:
                 raise RecordingError(
                     f"channels {list(rec.channels)} differ from the dataset's "
-                    f"{list(first.channels)}",
+                    f"{list(first.channels)}; map them with channel_map (file column → "
+                    "dataset channel)",
                     file=rec.name,
                 )
             if rec.sample_rate_hz != first.sample_rate_hz:

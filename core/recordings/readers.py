@@ -13,8 +13,10 @@ Conventions
 - Blank lines are refused except at the end of the file (trailing whitespace is ignored).
 - Cells may carry spaces or tabs around the number and may be quoted; ``nan``/``inf`` are
   parsed and then refused as non-finite.
+- The delimiter (``,``, ``;`` or tab) is the one the header row holds most of.
 - Header names are stripped of surrounding whitespace. ``t`` (seconds) and ``timestamp``
   (milliseconds) are time columns, not channels; at most one of them may be present.
+  A :class:`TimeSpec` may name another time column and the unit of its values.
 - Sample rate: the time column must be strictly increasing and uniform: every period
   within :data:`RATE_TOLERANCE` (1 %) of the median period. Its rate is the mean rate
   ``(T-1)/(t_last-t_first)``, rounded to 12 significant digits so that recordings of one
