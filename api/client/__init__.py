@@ -191,8 +191,11 @@ class Client:
         return RecordingOut.model_validate(self._json("GET", f"/v1/recordings/{recording_id}"))
 
     def relabel(self, recording_id: str, *, group: str | None = None,
-                events: list[dict] | None = None) -> RecordingOut:
-        body = {k: v for k, v in (("group", group), ("events", events)) if v is not None}
+                events: list[dict] | None = None,
+                attributes: dict | None = None) -> RecordingOut:
+        """``PATCH /v1/recordings/{id}``: new labels, checked exactly as on upload."""
+        body = {k: v for k, v in (("group", group), ("events", events),
+                                  ("attributes", attributes)) if v is not None}
         return RecordingOut.model_validate(self._json(
             "PATCH", f"/v1/recordings/{recording_id}", json=body))
 

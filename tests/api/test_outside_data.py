@@ -392,3 +392,39 @@ def test_recordings_are_listed_page_by_page(svc):
     assert bad.status_code == 422 and bad.json()["field"] == "cursor"
     counted = next(d for d in client.get("/v1/datasets", headers=auth).json() if d["id"] == ds)
     assert counted["counts"] == {"recordings": 5, "groups": 2, "events": {}}
+
+
+def test_the_client_relabels_exports_and_pages(svc, tmp_path):
+    from api.client import ApiError, Client
+
+    _, client, auth = svc
+    ds = new_dataset(client, auth, "through-the-client")
+    with Client("http://testserver", auth["Authorization"].split()[1],
+                transport=client._transport, retries=0) as c:
+        path = tmp_path / "r.csv"
+        path.write_bytes(plain_csv(";"))
+        rec, created = c.upload_recording(ds, path, group="part01",
+                                          events=[ev(index=3, t=0.012, symbol="N")],
+                                          fields={"attributes": '{"operator": "anna"}'})
+        assert created and rec.attributes == {"operator": "anna"}
+        assert rec.events[0].attributes == {"symbol": "N"}
+        with pytest.raises(ApiError) as conflict:
+            c.upload_recording(ds, path, group="part02")
+        assert conflict.value.status == 409 and conflict.value.problem["existing_id"] == rec.id
+        with pytest.raises(ApiError) as bad:
+            c.relabel(rec.id, events=[ev(index=3, t=0.5)])
+        assert (bad.value.status, bad.value.field) == (422, "events[0]")
+        relabelled = c.relabel(rec.id, group="part02", attributes={"operator": "bob"})
+        assert relabelled.group == "part02" and relabelled.attributes == {"operator": "bob"}
+        again, created = c.upload_recording(ds, path, group="part02",
+                                            events=[ev(index=3, symbol="N")],
+                                            fields={"attributes": '{"operator": "bob"}'})
+        assert not created and again.id == rec.id
+        out = c.export_dataset(ds, tmp_path / "out.zip")
+        with zipfile.ZipFile(out) as z:
+            (entry,) = json.loads(z.read(LABELS_FILE))
+        assert entry["operator"] == "bob" and entry["events"] == [
+            {"symbol": "N", "label": "snap", "index": 3}]
+        assert [r.id for r in c.recordings(ds)] == [rec.id]
+        assert c.dataset(ds).counts.model_dump() == {
+            "recordings": 1, "groups": 1, "events": {"snap": 1}}
