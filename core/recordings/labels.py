@@ -13,6 +13,7 @@ same input is accepted or refused the same way everywhere.
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -43,7 +44,8 @@ def attributes_of(obj: Mapping, known: Collection[str], *, file: str | None,
                   where: str = "") -> dict[str, Scalar]:
     """The attributes of a labels object: its unknown keys plus its ``attributes`` object.
 
-    ``where`` prefixes the field named in errors (e.g. ``events[2].``).
+    An unknown key that looks like a misspelt known one (``resampel``) is refused rather
+    than kept. ``where`` prefixes the field named in errors (e.g. ``events[2].``).
     """
     out: dict[str, Scalar] = {}
     explicit = obj.get("attributes")
@@ -54,6 +56,12 @@ def attributes_of(obj: Mapping, known: Collection[str], *, file: str | None,
         out.update(check_attributes(explicit, file=file, where=f"{where}attributes."))
     extra = {key: value for key, value in obj.items()
              if key not in known and key != "attributes"}
+    for key in extra:
+        near = difflib.get_close_matches(str(key), sorted(known), n=1, cutoff=0.8)
+        if near:
+            raise RecordingError(f"unknown key {short(key)}: did you mean {near[0]!r}? (other "
+                                 "keys are kept as attributes)", file=file,
+                                 field=f"{where}{key}")
     for key, value in check_attributes(extra, file=file, where=where).items():
         if key in out and out[key] != value:
             raise RecordingError(f"attribute {key!r} is given twice with different values",

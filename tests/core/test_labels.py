@@ -41,15 +41,19 @@ def test_t_counts_from_the_first_sample_or_else_on_the_files_clock():
 
 def test_attributes_keep_scalars_merge_an_explicit_object_and_name_bad_keys():
     entry = {"file": "a.csv", "op": "anna", "attributes": {"take": 2}, "ok": None}
-    assert attributes_of(entry, {"file"}, file="labels.json") == {
+    assert attributes_of(entry, {"file", "resample"}, file="labels.json") == {
         "take": 2, "op": "anna", "ok": None}
+    with pytest.raises(RecordingError) as typo:
+        attributes_of({"resampel": True}, {"file", "resample"}, file="labels.json")
+    assert "did you mean 'resample'" in typo.value.problem
     for bad, field in (({"file": "a", "x": [1]}, "[3].x"),
                        ({"file": "a", "x": float("nan")}, "[3].x"),
                        ({"file": "a", "x": 1 << 70}, "[3].x"),
                        ({"file": "a", "attributes": [1]}, "[3].attributes"),
-                       ({"file": "a", "x": 1, "attributes": {"x": 2}}, "[3].x")):
+                       ({"file": "a", "x": 1, "attributes": {"x": 2}}, "[3].x"),
+                       ({"file": "a", "resampel": True}, "[3].resampel")):
         with pytest.raises(RecordingError) as info:
-            attributes_of(bad, {"file"}, file="labels.json", where="[3].")
+            attributes_of(bad, {"file", "resample"}, file="labels.json", where="[3].")
         assert info.value.field == field, bad
 
 
