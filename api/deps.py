@@ -44,17 +44,17 @@ def workspace(request: Request, db: DbSession,
     in the OpenAPI document.
 
     Without an ``Authorization`` header the web app's session cookie counts too (its
-    state-changing requests must carry the CSRF token: ``api.web.security``)."""
+    state-changing requests must carry the CSRF token: ``api.signin``)."""
     from api.keys import verify
 
     header = request.headers.get("authorization")
     if header is None and request.app.state.web_secret is not None:
-        from api.web import security
+        from api import signin
 
-        web = security.request_session(request, db)
+        web = signin.request_session(request, db)
         if web is not None:
-            if request.method in security.UNSAFE_METHODS:
-                security.check_csrf(web, request.headers.get(security.CSRF_HEADER))
+            if request.method in signin.UNSAFE_METHODS:
+                signin.check_csrf(web, request.headers.get(signin.CSRF_HEADER))
             return web.workspace
     found = verify(db, bearer.credentials.strip()) if bearer is not None else None
     if found is None:

@@ -82,7 +82,7 @@ def prepare(session: Session, store: ArtifactStore, workspace_id: str,
 
 
 def default_model_name(event: str) -> str:
-    """The event label made into a model name (``schemas.MODEL_NAME``)."""
+    """The event label made into a model name (``api.models.schemas.MODEL_NAME``)."""
     name = re.sub(r"[^A-Za-z0-9._-]+", "-", event).strip("-._")[:100]
     return name or "model"
 

@@ -10,11 +10,10 @@ from starlette.concurrency import run_in_threadpool
 
 from api import deps
 from api.datasets.router import PROBLEM, uploaded_form
-from api.jobs.schemas import MODEL_NAME
 from api.openapi import binary, multipart_body
 
 from . import repository, service
-from .schemas import ALIAS, AliasOut, AliasSet, DetectOut, ModelOut, VersionOut
+from .schemas import ALIAS, MODEL_NAME, AliasOut, AliasSet, DetectOut, ModelOut, VersionOut
 
 router = APIRouter(prefix="/v1", tags=["models"])
 ERRORS = {400: PROBLEM, 401: PROBLEM, 404: PROBLEM, 413: PROBLEM, 422: PROBLEM}

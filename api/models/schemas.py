@@ -8,6 +8,8 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field
 
 ALIAS = r"^[A-Za-z][A-Za-z0-9._-]{0,99}$"
+#: a registered model's name (a job's ``model_name``, the event label by default)
+MODEL_NAME = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$"
 
 
 class AliasSet(BaseModel):

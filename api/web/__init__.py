@@ -8,9 +8,9 @@ from fastapi import FastAPI, Request
 from fastapi.staticfiles import StaticFiles
 
 from api.errors import Problem
+from api.signin import SecurityHeaders, load_secret
 
 from .common import HERE, SignInRequired, problem_page, signin_redirect
-from .security import SecurityHeaders, load_secret
 
 API_PATHS = ("/v1/", "/healthz", "/readyz", "/metrics", "/openapi.json", "/docs", "/redoc")
 

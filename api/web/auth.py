@@ -8,8 +8,8 @@ from fastapi import APIRouter, Form, Request
 from fastapi.responses import RedirectResponse
 
 from api import deps
+from api import signin as security
 
-from . import security
 from .common import WebForm, render, see_other
 
 router = APIRouter(include_in_schema=False)

@@ -11,9 +11,8 @@ from fastapi.responses import HTMLResponse, RedirectResponse
 from fastapi.templating import Jinja2Templates
 
 from api import deps
+from api import signin as security
 from api.errors import Problem
-
-from . import security
 
 HERE = Path(__file__).parent
 templates = Jinja2Templates(directory=HERE / "templates")

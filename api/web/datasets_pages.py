@@ -99,8 +99,7 @@ async def create_from_zip(request: Request, web: Web, db: deps.DbSession, store:
     from starlette.concurrency import run_in_threadpool
 
     from api.datasets.router import uploaded_form
-
-    from .security import CSRF_HEADER, check_csrf
+    from api.signin import CSRF_HEADER, check_csrf
 
     check_csrf(web, request.headers.get(CSRF_HEADER))
     async with uploaded_form(request, db, store) as form:

@@ -1,18 +1,10 @@
 """Recordings, events and datasets (SPEC §2): the data model, readers and the folder format."""
 
 from .folder import LABELS_FILE, load_folder, load_recording, write_folder
+from .formats import BAG_SUFFIXES, SUFFIXES, read_table
 from .model import Dataset, Event, Recording, RecordingError
 from .parquet import read_parquet
-from .readers import (
-    BAG_SUFFIXES,
-    RATE_TOLERANCE,
-    SUFFIXES,
-    TIME_COLUMNS,
-    Table,
-    read_csv,
-    read_npz,
-    read_table,
-)
+from .readers import RATE_TOLERANCE, TIME_COLUMNS, Table, read_csv, read_npz
 from .rosbag import JITTER_TOLERANCE, MAX_GAP_PERIODS, MESSAGE_TYPES, read_rosbag
 
 __all__ = [

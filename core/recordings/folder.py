@@ -27,6 +27,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
+from .formats import SUFFIXES, read_table
 from .labels import attributes_of, check_attributes, event_dicts, kind, parse_events, short
 from .labels import resolve_events as _resolve
 from .model import Dataset, Recording, RecordingError
@@ -38,7 +39,7 @@ from .options import (
     conform_rate,
     read_options,
 )
-from .readers import SUFFIXES, TIME_COLUMNS, Source, check_sample_rate, read_table
+from .readers import TIME_COLUMNS, Source, check_sample_rate
 
 LABELS_FILE = "labels.json"
 
@@ -148,7 +149,7 @@ def load_recording(
     (:func:`~core.recordings.options.conform_rate`). Errors about the arguments name
     ``group``, ``sample_rate_hz``, ``events[k].…``, ``attributes.…`` or the option in
     ``field``. ``topic`` selects the topic of a ROS 2 bag (.mcap, .db3, or a .zip of the
-    bag directory); see :func:`~core.recordings.readers.read_table`.
+    bag directory); see :func:`~core.recordings.formats.read_table`.
     """
     if not isinstance(file, str) or not file:
         raise RecordingError("a file name is required", field="file")
