@@ -1,4 +1,5 @@
-"""The bundle zip of SPEC §4: manifest.json, model.npz, model.onnx, test_vectors.npz, README.txt.
+"""The bundle zip of SPEC §4: manifest.json, model.npz, model.onnx, test_vectors.npz,
+transient_runtime.py (the source of :mod:`core.runtime`, byte for byte), README.txt.
 
 ``model.onnx`` (:mod:`core.onnx_export`) scores preprocessed windows as the numpy runtime
 does, for controllers that run ONNX rather than Python; :func:`read_bundle` ignores it.
@@ -18,16 +19,20 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
-from .preprocessing import Preprocessing
-from .runtime import Detector
+from . import runtime
+from .runtime import (
+    FORMAT,
+    MAX_MEMBER_BYTES,
+    BundleError,
+    Detector,
+    detector_from_manifest,
+    load_npz,
+    read_bundle,
+    read_test_vectors,
+)
 
-FORMAT = "transient-bundle/1"
 _EPOCH = (1980, 1, 1, 0, 0, 0)
-MAX_MEMBER_BYTES = 256 * 1024 * 1024
-
-
-class BundleError(ValueError):
-    """A file that is not a valid Transient bundle; the message says what is wrong."""
+RUNTIME_FILE = "transient_runtime.py"
 
 
 def _zip_member(zf: zipfile.ZipFile, name: str, payload: bytes) -> None:
@@ -51,15 +56,6 @@ def npz_bytes(arrays: Mapping[str, np.ndarray]) -> bytes:
     return buffer.getvalue()
 
 
-def load_npz(payload: bytes) -> dict[str, np.ndarray]:
-    """Arrays of an ``.npz`` payload, refusing pickled objects."""
-    try:
-        with np.load(io.BytesIO(payload), allow_pickle=False) as npz:
-            return {name: npz[name] for name in npz.files}
-    except (ValueError, OSError, zipfile.BadZipFile) as exc:
-        raise BundleError(f"unreadable array archive: {exc}") from None
-
-
 def detector_manifest(detector: Detector) -> dict[str, Any]:
     """The runtime part of the manifest: what :func:`read_bundle` needs to rebuild it."""
     return {
@@ -73,47 +69,65 @@ def detector_manifest(detector: Detector) -> dict[str, Any]:
         "window_length": detector.window_length,
         "preprocessing": detector.preprocessing.to_dict(),
         "decision_threshold": detector.threshold,
+        "trigger": trigger_manifest(detector),
     }
 
 
-def detector_from_manifest(manifest: Mapping[str, Any], params: Mapping) -> Detector:
-    """The inverse of :func:`detector_manifest`, given the classifier's parameters."""
-    return Detector(
-        kind=manifest["kind"],
-        params=params,
-        dataset_channels=manifest["dataset_channels"],
-        channel_indices=manifest["channel_indices"],
-        npre=manifest["npre"],
-        npost=manifest["npost"],
-        preprocessing=Preprocessing.from_dict(manifest["preprocessing"]),
-        sample_rate_hz=manifest["sample_rate_hz"],
-        threshold=manifest["decision_threshold"],
-    )
+def trigger_manifest(detector: Detector) -> dict[str, Any]:
+    """How scores become detections, in push, detect and the stream replay alike."""
+    return {
+        "threshold": detector.threshold,
+        "mode": detector.mode,
+        "refractory": detector.refractory,
+        "arming_s": detector.arming_s,
+        "arming_samples": detector.arming,
+        "rule": ("sample n (0 = the stream's first) triggers when its score > threshold, "
+                 "n >= arming_samples, n >= the previous detection + refractory, and, in "
+                 "mode 'first', there was no detection since the last reset()"),
+    }
 
 
-_README = """Transient detector bundle ({format})
+def runtime_source() -> bytes:
+    """The bytes of ``transient_runtime.py``: the source of :mod:`core.runtime` itself."""
+    return Path(runtime.__file__).read_bytes()
 
-kind: {kind}; channels: {channels}; npre={npre}, npost={npost} at {rate} Hz.
 
-Run it with numpy alone:
+_README = """Transient detector bundle ({format}){model}
 
-    from core.runtime import Detector
-    from core.bundle import read_bundle
-    detector, manifest = read_bundle("model.zip")
-    scores = detector.scan(recording)          # T x {n_columns} array, columns {columns}
-    fired = detector.detect(recording)          # sample indices where it fires
-    for sample in stream:                       # or one sample at a time
-        score = detector.push(sample)           # None until a full window is seen
-        if score is not None and score > detector.threshold: ...
+kind: {kind}; reads the channels {channels} (in that order) at {rate} Hz; windows of
+npre={npre} + 1 + npost={npost} = {length} samples; a score at sample s belongs to the window
+anchored at s - npost. Trigger: score > {threshold}, mode "{mode}", refractory period
+{refractory} samples, arming {arming_s} s ({arming} samples): what the job's stream replay
+counted, what `transient detect` reports and what push() returns.
 
-A score at sample s belongs to the window anchored at s - npost. Preprocessing
-(offset removal "{offset}", per-channel scale) is applied inside the detector on raw
-samples. test_vectors.npz holds preprocessed windows and their expected scores.
+Files: manifest.json (all of this, machine-readable: "trigger", "preprocessing", ...),
+model.npz (parameters), transient_runtime.py (the runtime; numpy and the standard library
+only), model.onnx, test_vectors.npz (preprocessed windows and their expected scores).
+
+Python with numpy alone: in the folder this bundle was unzipped into, with a CSV file
+recording.csv whose header row names the channels ({channels}; other columns are
+ignored), this runs as written:
+
+    import transient_runtime as tr
+
+    detector = tr.load(".")                     # this folder, or the .zip file itself
+    recording = tr.read_csv("recording.csv")    # {{channel name: samples}}
+    scores = detector.scan(recording)           # one score per sample, NaN before a window
+    print("detections:", detector.detect(recording).tolist())  # as `transient detect`
+    detector.reset()                            # a new stream (also unlatches mode "first")
+    for n, sample in enumerate(zip(*(recording[c] for c in detector.channels))):
+        if detector.push(sample):               # True once per detection
+            print("trigger at sample", n)
+
+push() takes one sample: the values of {channels} in that order, or a dict by channel
+name (extra names are ignored); so do scan() and detect() for whole recordings (a dict
+of columns, or a T x {n_channels} array). Offset removal ("{offset}") and the per-channel
+scale are applied inside the detector on raw samples.
 
 Or run model.onnx, e.g. with onnxruntime. Its input "windows" is float32
 [batch, window, channels]: {length} samples (npre+1+npost) of the channels {channels},
 in that order, after the preprocessing of manifest.json (offset removal, per-channel scale);
-its output "scores" [batch] are the detector's scores (> decision_threshold: transient):
+its output "scores" [batch] are the detector's scores (> the threshold: transient):
 
     import numpy as np, onnxruntime
     session = onnxruntime.InferenceSession("model.onnx")
@@ -121,6 +135,19 @@ its output "scores" [batch] are the detector's scores (> decision_threshold: tra
     windows = X.reshape(len(X), {n_channels}, {length}).transpose(0, 2, 1).astype(np.float32)
     scores = session.run(["scores"], {{"windows": windows}})[0]   # score of sample anchors + npost
 """
+
+
+def readme_text(detector: Detector, manifest: Mapping[str, Any]) -> str:
+    """README.txt: what the bundle holds and a snippet that runs as written."""
+    model = manifest.get("model") or {}
+    named = f": model {model['name']} version {model['version']}" if model.get("name") else ""
+    return _README.format(
+        format=FORMAT, model=named, kind=detector.kind, channels=", ".join(detector.channels),
+        npre=detector.npre, npost=detector.npost, rate=detector.sample_rate_hz,
+        length=detector.window_length, threshold=detector.threshold, mode=detector.mode,
+        refractory=detector.refractory, arming_s=detector.arming_s, arming=detector.arming,
+        n_channels=len(detector.channels), offset=detector.preprocessing.offset,
+    )
 
 
 def onnx_entry(detector: Detector) -> dict[str, Any]:
@@ -159,25 +186,14 @@ def write_bundle(
         test_windows = np.empty((0, detector.window_length * len(detector.channels)))
     test_windows = np.asarray(test_windows, dtype=np.float64)
     vectors = {"windows": test_windows, "scores": detector.score_windows(test_windows)}
-    readme = _README.format(
-        format=FORMAT,
-        kind=detector.kind,
-        channels=", ".join(detector.channels),
-        npre=detector.npre,
-        npost=detector.npost,
-        rate=detector.sample_rate_hz,
-        n_columns=len(detector.dataset_channels),
-        columns=", ".join(detector.dataset_channels),
-        offset=detector.preprocessing.offset,
-        length=detector.window_length,
-        n_channels=len(detector.channels),
-    )
+    readme = readme_text(detector, full)
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w") as zf:
         _zip_member(zf, "manifest.json", json.dumps(full, indent=1, sort_keys=True).encode())
         _zip_member(zf, "model.npz", npz_bytes(detector.params))
         _zip_member(zf, "model.onnx", onnx_model(detector))
         _zip_member(zf, "test_vectors.npz", npz_bytes(vectors))
+        _zip_member(zf, RUNTIME_FILE, runtime_source())
         _zip_member(zf, "README.txt", readme.encode())
     payload = buffer.getvalue()
     if isinstance(target, str | Path):
@@ -187,41 +203,6 @@ def write_bundle(
     return payload
 
 
-def _read_member(zf: zipfile.ZipFile, name: str) -> bytes:
-    try:
-        info = zf.getinfo(name)
-    except KeyError:
-        raise BundleError(f"bundle has no {name}") from None
-    if info.file_size > MAX_MEMBER_BYTES:
-        raise BundleError(f"{name} is larger than {MAX_MEMBER_BYTES} bytes")
-    return zf.read(info)
-
-
-def read_bundle(source: str | Path | bytes | BinaryIO) -> tuple[Detector, dict[str, Any]]:
-    """The :class:`Detector` of a bundle and its manifest (numpy only, no pickles)."""
-    if isinstance(source, bytes):
-        source = io.BytesIO(source)
-    try:
-        with zipfile.ZipFile(source) as zf:
-            manifest = json.loads(_read_member(zf, "manifest.json"))
-            params = load_npz(_read_member(zf, "model.npz"))
-    except (zipfile.BadZipFile, json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise BundleError(f"not a bundle: {exc}") from None
-    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
-        raise BundleError(f"manifest format is not {FORMAT}")
-    try:
-        detector = detector_from_manifest(manifest, params)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise BundleError(f"manifest is incomplete or invalid: {exc}") from None
-    return detector, manifest
-
-
-def read_test_vectors(source: str | Path | bytes) -> dict[str, np.ndarray]:
-    """The bundle's test vectors: preprocessed ``windows`` and their expected ``scores``."""
-    if isinstance(source, bytes):
-        source = io.BytesIO(source)
-    with zipfile.ZipFile(source) as zf:
-        return load_npz(_read_member(zf, "test_vectors.npz"))
-
-
-__all__ = ["FORMAT", "BundleError", "read_bundle", "read_test_vectors", "write_bundle"]
+__all__ = ["FORMAT", "MAX_MEMBER_BYTES", "RUNTIME_FILE", "BundleError", "detector_from_manifest",
+           "detector_manifest", "load_npz", "read_bundle", "read_test_vectors", "runtime_source",
+           "write_bundle"]

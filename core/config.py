@@ -34,6 +34,9 @@ def check_types(instance: Any) -> None:
             raise ValueError(f"{f.name} must be {kind}, got {value!r}")
 
 
+MAX_ARMING_S = 60.0
+
+
 @dataclass(frozen=True)
 class Settings:
     """Every knob of training and evaluation; defaults as in SPEC §3 and S.
@@ -43,6 +46,8 @@ class Settings:
     guarded motion each) and into ``window``/``continuous`` otherwise (long logs).
     ``max_delay`` (samples) widens a stream-replay hit interval after the event;
     ``refractory`` (samples, continuous replay) defaults to the window length;
+    ``arming_s`` (seconds, 0 to 60): no detection counts before that time from the start of
+    a recording (or a :meth:`~core.runtime.Detector.reset`), in the replay and the runtime;
     ``threshold_horizon_s`` bounds how late the threshold baseline may fire after an event.
     """
 
@@ -58,6 +63,7 @@ class Settings:
     replay: str = "auto"
     max_delay: int = 25
     refractory: int | None = None
+    arming_s: float = 0.0
     threshold_horizon_s: float = 1.0
     decision_threshold: float = 0.0
 
@@ -75,6 +81,7 @@ class Settings:
             (self.replay in ("auto", *REPLAY_MODES), "replay must be auto|first|continuous"),
             (self.max_delay >= 0, "max_delay must be ≥ 0"),
             (self.refractory is None or self.refractory >= 1, "refractory must be ≥ 1"),
+            (0 <= self.arming_s <= MAX_ARMING_S, f"arming_s must be in [0, {MAX_ARMING_S}]"),
             (self.threshold_horizon_s > 0, "threshold_horizon_s must be > 0"),
         ]
         for ok, message in checks:

@@ -1,5 +1,6 @@
 """Running a released detector on one recording, as the server and `transient detect` do:
-the columns matched by name, the detections of the manifest's replay mode, and — when the
+the detector's columns matched by name (other channels may be absent), the detections of its
+trigger (threshold, mode, refractory period, arming; :meth:`Detector.detect`), and — when the
 recording carries events of the detector's label — the stream-replay outcome (SPEC §3)."""
 
 from __future__ import annotations
@@ -20,40 +21,41 @@ from .recordings import Recording
 from .runtime import Detector, detections
 
 
-def columns_for(detector: Detector, recording: Recording) -> np.ndarray:
-    """The recording's samples in the detector's column order (ValueError if one lacks)."""
-    missing = [c for c in detector.dataset_channels if c not in recording.channels]
+def columns_for(detector: Detector, recording: Recording) -> dict[str, np.ndarray]:
+    """The recording's columns of the channels the detector reads, by name (ValueError if
+    one lacks); the recording may hold only those."""
+    missing = [c for c in detector.channels if c not in recording.channels]
     if missing:
         raise ValueError(f"the recording lacks the detector's channels {missing}; it has "
                          f"{list(recording.channels)}")
     if recording.sample_rate_hz != detector.sample_rate_hz:
         raise ValueError(f"the recording is sampled at {recording.sample_rate_hz} Hz, the "
                          f"detector at {detector.sample_rate_hz} Hz")
-    order = [recording.channels.index(c) for c in detector.dataset_channels]
-    return np.asarray(recording.data)[:, order]
+    data = np.asarray(recording.data)
+    return {c: data[:, recording.channels.index(c)] for c in detector.channels}
 
 
-def baseline_of(detector: Detector, manifest: Mapping[str, Any]) -> ThresholdBaseline | None:
-    """The threshold detector the manifest compares against (SPEC §3), if it has one."""
+def baseline_of(manifest: Mapping[str, Any], recording: Recording,
+                baseline_samples: int) -> ThresholdBaseline | None:
+    """The threshold detector the manifest compares against (SPEC §3), if it has one and
+    the recording holds its channel."""
     b = manifest.get("threshold_baseline")
-    if not b or b.get("channel") not in detector.dataset_channels:
+    if not b or b.get("channel") not in recording.channels:
         return None
     polarity = 1 if b["direction"] == "above" else -1
-    return ThresholdBaseline(b["channel"], detector.dataset_channels.index(b["channel"]),
-                             polarity, polarity * float(b["threshold"]),
-                             detector.preprocessing.baseline_samples)
+    return ThresholdBaseline(b["channel"], recording.channels.index(b["channel"]),
+                             polarity, polarity * float(b["threshold"]), baseline_samples)
 
 
-def _baseline_outcome(detector, manifest, recording, data, label, replay, ours):
-    baseline = baseline_of(detector, manifest)
+def _baseline_outcome(detector, manifest, recording, label, replay, ours):
+    baseline = baseline_of(manifest, recording, detector.preprocessing.baseline_samples)
     if baseline is None:
         return None
     rate = detector.sample_rate_hz
     horizon = horizon_samples(replay.get("threshold_horizon_s", 1.0), rate)
-    view = Recording(recording.name, data, detector.dataset_channels, rate, recording.group,
-                     recording.events)
-    (theirs,) = threshold_replay(baseline, [view], label, mode=replay.get("mode", "first"),
-                                 tolerance=replay.get("tolerance", 0), horizon=horizon)
+    (theirs,) = threshold_replay(baseline, [recording], label, mode=detector.mode,
+                                 tolerance=replay.get("tolerance", 0), horizon=horizon,
+                                 arming=detector.arming)
     saved = [(theirs.hits[e] - s) * 1000.0 / rate for e, s in ours.hits.items()
              if e in theirs.hits]
     return {**summarise_replay([theirs], rate), "channel": baseline.channel,
@@ -68,11 +70,10 @@ def detect_recording(detector: Detector, manifest: Mapping[str, Any],
     ``missed`` the events no detection hit, and ``stream`` and ``threshold_baseline`` hold
     the replay's totals; otherwise those are ``None``."""
     replay = manifest.get("replay", {})
-    mode = replay.get("mode", "first")
     data = columns_for(detector, recording)
     scores = detector.scan(data)
-    fired = detections(scores, detector.threshold, mode,
-                       replay.get("refractory") or detector.window_length)
+    fired = detections(scores, detector.threshold, detector.mode, detector.refractory,
+                       detector.arming)  # = detector.detect(data), without scanning twice
     found = [{"index": int(s), "t": float(s / detector.sample_rate_hz),
               "score": float(scores[s])} for s in fired]
     label = replay.get("label")
@@ -84,7 +85,7 @@ def detect_recording(detector: Detector, manifest: Mapping[str, Any],
                                       max_delay=replay.get("max_delay", 0))
         stream = summarise_replay([outcome], detector.sample_rate_hz)
         false_alarms, missed = outcome.false_alarms, outcome.misses
-        baseline = _baseline_outcome(detector, manifest, recording, data, label, replay,
-                                     outcome)
-    return {"samples": int(data.shape[0]), "detections": found, "false_alarms": false_alarms,
-            "missed": missed, "stream": stream, "threshold_baseline": baseline}
+        baseline = _baseline_outcome(detector, manifest, recording, label, replay, outcome)
+    return {"samples": int(recording.data.shape[0]), "detections": found,
+            "false_alarms": false_alarms, "missed": missed, "stream": stream,
+            "threshold_baseline": baseline}

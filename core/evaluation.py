@@ -109,17 +109,22 @@ def stream_replay(
     recordings: Sequence[Recording],
     label: str,
     *,
-    mode: str,
+    mode: str | None = None,
     tolerance: int,
     max_delay: int,
     refractory: int | None = None,
+    arming: int | None = None,
 ) -> list[ReplayOutcome]:
-    """Run the runtime detector causally over each recording and classify its detections."""
+    """Run the runtime detector over each recording and classify its detections.
+
+    The detections are :meth:`Detector.detect`'s (the trigger that ``push`` applies too);
+    ``mode``, ``refractory`` and ``arming`` (samples) default to the detector's own.
+    """
     outcomes = []
     for rec in recordings:
-        fired = detections(
-            detector.scan(rec.data), detector.threshold, mode, refractory or detector.window_length
-        )
+        fired = detections(detector.scan(rec.data), detector.threshold, mode or detector.mode,
+                           refractory or detector.refractory,
+                           detector.arming if arming is None else arming)
         outcomes.append(
             classify_detections(
                 rec.name,
@@ -189,13 +194,14 @@ def fit_threshold_baseline(
     tolerance: int,
     baseline_samples: int,
     horizon_s: float,
+    arming: int = 0,
 ) -> ThresholdBaseline | None:
     """The best single-channel threshold with no false alarm on ``recordings`` (training).
 
     For every channel and sign the threshold is the largest value the baseline-removed
     signal takes where a crossing would be a false alarm; the detector kept is the one
-    that misses fewest events, then fires earliest (median delay). None if no channel
-    detects any event within the horizon.
+    that misses fewest events, then fires earliest (median delay). Crossings before
+    ``arming`` samples do not count. None if no channel detects any event within the horizon.
     """
     if not recordings:
         return None
@@ -211,13 +217,13 @@ def fit_threshold_baseline(
                 forbidden = _forbidden_mask(
                     len(v), rec.event_indices(label), mode, tolerance, horizon
                 )
+                forbidden[:arming] = False  # crossings before arming never count
                 values = v[forbidden & ~np.isnan(v)]
                 if values.size:
                     theta = max(theta, float(values.max()))
             candidate = ThresholdBaseline(name, c, polarity, theta, baseline_samples)
-            outcomes = threshold_replay(
-                candidate, recordings, label, mode=mode, tolerance=tolerance, horizon=horizon
-            )
+            outcomes = threshold_replay(candidate, recordings, label, mode=mode,
+                                        tolerance=tolerance, horizon=horizon, arming=arming)
             summary = summarise_replay(outcomes, rate)
             if summary["hits"] == 0:
                 continue
@@ -235,15 +241,17 @@ def threshold_replay(
     mode: str,
     tolerance: int,
     horizon: int,
+    arming: int = 0,
 ) -> list[ReplayOutcome]:
     """Stream replay of the threshold detector (its detection is the crossing sample).
 
     In mode ``continuous`` a crossing is followed by a refractory period of ``horizon``
-    samples, as long as the interval in which it counts as a hit.
+    samples, as long as the interval in which it counts as a hit; no crossing counts
+    before ``arming`` samples, as for the learned detector.
     """
     outcomes = []
     for rec in recordings:
-        fired = detections(baseline.signal(rec.data), baseline.threshold, mode, horizon)
+        fired = detections(baseline.signal(rec.data), baseline.threshold, mode, horizon, arming)
         outcomes.append(
             classify_detections(
                 rec.name,

@@ -161,6 +161,9 @@ def evaluate_model(
         preprocessing=data.preprocessing,
         sample_rate_hz=data.sample_rate_hz,
         threshold=settings.decision_threshold,
+        mode=settings.replay,
+        refractory=settings.refractory,
+        arming_s=settings.arming_s,
     )
     window = window_metrics(
         validation_windows.y,
@@ -169,7 +172,8 @@ def evaluate_model(
         cost_fn=settings.cost_fn,
         threshold=detector.threshold,
     )
-    replay_args = {"mode": settings.replay, "tolerance": settings.label_tolerance}
+    replay_args = {"mode": settings.replay, "tolerance": settings.label_tolerance,
+                   "arming": detector.arming}
     replay = stream_replay(
         detector,
         data.validation.recordings,

@@ -11,70 +11,12 @@ applied by the runtime, so training, evaluation and detection see identical wind
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
-from .windows import anchor_range, flatten, remove_window_mean, window_view
+from .runtime import OFFSETS, Preprocessing, baseline_mean  # numpy only, shipped in bundles
 
-OFFSETS = ("baseline", "window")
-
-
-@dataclass(frozen=True, eq=False)
-class Preprocessing:
-    """Fitted preprocessing: offset mode, baseline length and one scale per dataset channel."""
-
-    offset: str
-    baseline_samples: int
-    scale: np.ndarray
-
-    def __post_init__(self) -> None:
-        if self.offset not in OFFSETS:
-            raise ValueError(f"offset must be one of {OFFSETS}, got {self.offset!r}")
-        if self.baseline_samples < 1:
-            raise ValueError("baseline_samples must be ≥ 1")
-        scale = np.asarray(self.scale, dtype=np.float64).copy()
-        scale.setflags(write=False)
-        object.__setattr__(self, "scale", scale)
-        object.__setattr__(self, "baseline_samples", int(self.baseline_samples))
-
-    @property
-    def first_end(self) -> int:
-        """The first sample a window may end on (causality of the baseline)."""
-        return self.baseline_samples - 1 if self.offset == "baseline" else 0
-
-    def prepare(self, data: np.ndarray) -> np.ndarray:
-        """The recording's T×C signal with the baseline removed (mode ``baseline``) and scaled."""
-        if self.offset == "baseline":
-            return (data - baseline_mean(data, self.baseline_samples)) * self.scale
-        return data * self.scale
-
-    def windows(
-        self, prepared: np.ndarray, channels: Sequence[int], npre: int, npost: int
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Flattened windows (A × C'·L) of a prepared signal and their anchors (A,)."""
-        start, stop = anchor_range(prepared.shape[0], npre, npost, self.first_end)
-        view = window_view(prepared[:, list(channels)], npre, npost)[start - npre : stop - npre]
-        if self.offset == "window":
-            view = remove_window_mean(view)
-        return flatten(view), np.arange(start, stop, dtype=np.int64)
-
-    def to_dict(self) -> dict:
-        return {
-            "offset": self.offset,
-            "baseline_samples": self.baseline_samples,
-            "scale": [float(s) for s in self.scale],
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict) -> Preprocessing:
-        return cls(d["offset"], int(d["baseline_samples"]), np.asarray(d["scale"], dtype=float))
-
-
-def baseline_mean(data: np.ndarray, baseline_samples: int) -> np.ndarray:
-    """Each channel's mean over the first ``baseline_samples`` samples."""
-    return data[:baseline_samples].mean(axis=0)
-
+__all__ = ["OFFSETS", "Preprocessing", "baseline_mean", "fit_preprocessing"]
 
 def fit_preprocessing(
     training_data: Sequence[np.ndarray], offset: str, baseline_samples: int

@@ -29,7 +29,7 @@ def release_manifest(result: dict[str, Any], data: PreparedData, *, created_at: 
         "threshold_baseline": selected["threshold_baseline"],
         "replay": {"label": data.label, "mode": settings.replay,
                    "tolerance": settings.label_tolerance, "max_delay": settings.max_delay,
-                   "refractory": settings.refractory,
+                   "refractory": settings.refractory, "arming_s": settings.arming_s,
                    "threshold_horizon_s": settings.threshold_horizon_s},
         "provenance": {
             "job_id": job_id,

@@ -10,43 +10,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
+
+from .runtime import (  # the runtime holds the window geometry (numpy only)
+    anchor_range,
+    flatten,
+    remove_window_mean,
+    window_length,
+    window_view,
+)
 
 POSITIVE, IGNORED, BACKGROUND = 1, 0, -1
-
-
-def window_length(npre: int, npost: int) -> int:
-    """Samples per channel in a window: npre + 1 + npost."""
-    return int(npre) + 1 + int(npost)
-
-
-def anchor_range(n_samples: int, npre: int, npost: int, first_end: int = 0) -> tuple[int, int]:
-    """Half-open range ``[start, stop)`` of anchors whose window fits in the recording.
-
-    ``first_end`` is the first sample a window may end on (the causal baseline of
-    :mod:`core.preprocessing` is known only from sample ``baseline_samples − 1`` on).
-    """
-    start = max(int(npre), int(first_end) - int(npost))
-    stop = max(start, int(n_samples) - int(npost))
-    return start, stop
-
-
-def window_view(signal: np.ndarray, npre: int, npost: int) -> np.ndarray:
-    """Read-only strided view (A, C, L) of every window of a T×C signal; row i ↔ anchor npre+i."""
-    length = window_length(npre, npost)
-    if signal.shape[0] < length:
-        return np.empty((0, signal.shape[1], length), dtype=signal.dtype)
-    return sliding_window_view(signal, length, axis=0)
-
-
-def flatten(windows: np.ndarray) -> np.ndarray:
-    """(A, C, L) windows → (A, C·L) rows flattened channel by channel (one copy)."""
-    return windows.reshape(windows.shape[0], -1)
-
-
-def remove_window_mean(windows: np.ndarray) -> np.ndarray:
-    """Subtract each channel's mean over the window (offset removal ``window``, SPEC §3)."""
-    return windows - windows.mean(axis=2, keepdims=True)
+__all__ = ["BACKGROUND", "IGNORED", "POSITIVE", "WindowSet", "anchor_labels", "anchor_range",
+           "flatten", "remove_window_mean", "window_length", "window_view"]
 
 
 def anchor_labels(anchors: np.ndarray, events: np.ndarray, tolerance: int) -> np.ndarray:

@@ -3,10 +3,11 @@
     python examples/fresh_venv_check.py BUNDLE RECORDING.csv [--venv DIR]
 
 Creates the environment (``pip install numpy onnxruntime``; nothing else, so an import
-of scipy, scikit-learn, torch, pyarrow or the service would fail), puts this repository's
-``core`` package on its path, and there: loads the bundle with ``core.bundle.read_bundle``,
-detects on the CSV recording (read with numpy), and scores the bundle's test vectors with
-onnxruntime on ``model.onnx``. Prints one JSON object: the detections, the largest ONNX
+of scipy, scikit-learn, torch, pyarrow or the service would fail) and there, with nothing
+of this repository on the path: unzips the bundle into an empty folder, imports the
+bundle's own ``transient_runtime.py``, detects on the CSV recording (read with its
+``read_csv``), and scores the bundle's test vectors with onnxruntime on ``model.onnx``.
+Prints one JSON object: the detections, the largest ONNX
 score difference, and the modules the child imported beyond the standard library.
 """
 
@@ -20,33 +21,33 @@ import tempfile
 import venv
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-
 CHILD = r"""
-import io, json, sys, zipfile
+import json, sys, tempfile, zipfile
 import numpy as np
-from core.bundle import read_bundle, read_test_vectors
 
 bundle, csv = sys.argv[1], sys.argv[2]
-detector, manifest = read_bundle(bundle)
-table = np.genfromtxt(csv, delimiter=",", names=True)
-data = np.column_stack([table[c] for c in detector.dataset_channels])
-replay = manifest.get("replay", {})
-fired = detector.detect(data, mode=replay.get("mode", "first"),
-                        refractory=replay.get("refractory"))
+folder = tempfile.mkdtemp()
+with zipfile.ZipFile(bundle) as z:
+    z.extractall(folder)
+sys.path.insert(0, folder)
+import transient_runtime as tr
+
+detector = tr.load(folder)
+data = tr.read_csv(csv)
+fired = detector.detect(data)
 scores = detector.scan(data)
 
 import onnxruntime
-with zipfile.ZipFile(bundle) as z:
-    model = z.read("model.onnx")
-vectors = read_test_vectors(bundle)
+with open(f"{folder}/model.onnx", "rb") as f:
+    model = f.read()
+vectors = tr.read_test_vectors(folder)
 windows = vectors["windows"]
 n, c, l = len(windows), len(detector.channels), detector.window_length
 batch = windows.reshape(n, c, l).transpose(0, 2, 1).astype(np.float32)
 session = onnxruntime.InferenceSession(model, providers=["CPUExecutionProvider"])
 onnx_scores = session.run(None, {"windows": batch})[0]
 third_party = sorted({m.split(".")[0] for m in sys.modules} - set(sys.stdlib_module_names)
-                     - {"core", "__main__"})
+                     - {"transient_runtime", "__main__"})
 print(json.dumps({
     "detections": [{"index": int(s), "t": float(s / detector.sample_rate_hz),
                     "score": float(scores[s])} for s in fired],
@@ -68,7 +69,7 @@ def make_venv(directory: Path) -> Path:
 def run(bundle: Path, recording: Path, python: Path) -> dict:
     done = subprocess.run([str(python), "-c", CHILD, str(bundle), str(recording)],
                           capture_output=True, text=True, check=False,
-                          env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"})
+                          env={"PATH": "/usr/bin:/bin"})
     if done.returncode != 0:
         raise RuntimeError(done.stderr)
     return json.loads(done.stdout)

@@ -9,7 +9,7 @@ from ..config import Settings
 from ..evaluation import ThresholdBaseline, horizon_samples
 from ..plots import aligned_figure
 from ..recordings import Dataset, Recording, RecordingError
-from ..runtime import Detector
+from ..runtime import Detector, arming_samples
 from ._common import kind_name, stage, stage_rows
 from ._html import details, document, esc, figure, fmt, key_values, paragraph, section
 from ._replay import ReplayFacts, ReplayRules, replay_figure
@@ -227,6 +227,7 @@ def _replay_rules(spec: Mapping[str, Any], dataset: Dataset, label: str) -> Repl
         horizon=horizon_samples(float(_setting(spec, "threshold_horizon_s")),
                                 dataset.sample_rate_hz),
         refractory=_setting(spec, "refractory"),
+        arming=arming_samples(float(_setting(spec, "arming_s")), dataset.sample_rate_hz),
     )
 
 

@@ -25,6 +25,7 @@ class ReplayRules:
     max_delay: int = 25
     horizon: int = 250  # the threshold baseline's hit interval and refractory period
     refractory: int | None = None
+    arming: int = 0  # samples from the start of a recording before a detection counts
 
 
 @dataclass(frozen=True)
@@ -66,7 +67,7 @@ def replay_figure(
     events = recording.event_indices(label)
     scores = detector.scan(data)
     fired = detections(scores, detector.threshold, rules.mode,
-                       rules.refractory or detector.window_length)
+                       rules.refractory or detector.window_length, rules.arming)
     rows = 3 if baseline is not None else 2
     fig = new_figure(10.5, 2.2 * rows + 1.2)
     axes = list(fig.subplots(rows, 1, sharex=True, height_ratios=[2.0] + [1.3] * (rows - 1)))
@@ -126,7 +127,7 @@ def _baseline_panel(ax: Axes, baseline: ThresholdBaseline, recording: Recording,
     ms the learned detector saves on this recording (median over events hit by both)."""
     rate = recording.sample_rate_hz
     signal = baseline.signal(recording.data)
-    fired = detections(signal, baseline.threshold, rules.mode, rules.horizon)
+    fired = detections(signal, baseline.threshold, rules.mode, rules.horizon, rules.arming)
     theirs = classify_detections(recording.name, fired, recording.event_indices(label),
                                  npost=0, tolerance=rules.tolerance, max_delay=rules.horizon)
     saved = saved_ms([ours], [theirs], rate)

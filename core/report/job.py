@@ -6,6 +6,7 @@ from typing import Any
 
 from ..evaluation import fit_threshold_baseline
 from ..preparation import PreparedData
+from ..runtime import arming_samples
 from ..search import detector_from_record
 from ._render import render_report
 
@@ -18,7 +19,8 @@ def job_report(result: dict[str, Any], final: dict[str, Any], data: PreparedData
     baseline = fit_threshold_baseline(
         data.train.recordings, data.label, mode=settings.replay,
         tolerance=settings.label_tolerance, baseline_samples=settings.baseline_samples,
-        horizon_s=settings.threshold_horizon_s)
+        horizon_s=settings.threshold_horizon_s,
+        arming=arming_samples(settings.arming_s, data.sample_rate_hz))
     return render_report(result, dataset=data.dataset, train_names=[r.name for r in data.train],
                          detector=detector_from_record(final), baseline=baseline,
                          replay_recording=data.validation.recordings[0], label=data.label)

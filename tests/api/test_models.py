@@ -132,6 +132,51 @@ def test_detect_on_the_server_equals_the_bundle_alone(registered):
     assert bad.status_code == 422 and counts(app) == before
 
 
+def test_a_recording_of_the_models_channels_alone_is_enough(registered, tmp_path):
+    """POST …/detect and `transient detect` take a CSV holding only the channels the model
+    reads (in any order), and report what they report on the full recording."""
+    import subprocess
+
+    import numpy as np
+
+    from tests.api.helpers import TRANSIENT
+
+    app, client, a, _, _, folder = registered
+    entry = json.loads((folder / "labels.json").read_text())[0]
+    bundle = client.get("/v1/models/snap/versions/1/bundle", headers=a).content
+    detector, _ = read_bundle(bundle)
+    full = load_recording(folder / entry["file"], file=entry["file"], group="g", events=[],
+                          sample_rate_hz=detector.sample_rate_hz)
+    own = list(reversed(detector.channels))
+    assert len(own) < len(full.channels)  # the dataset has channels the model ignores
+    columns = np.column_stack([full.data[:, full.channels.index(c)] for c in own])
+    narrow = tmp_path / "narrow.csv"
+    np.savetxt(narrow, columns, delimiter=",", header=",".join(own), comments="", fmt="%.17g")
+    events = {"events": json.dumps(entry["events"])}
+    before = counts(app)
+    expected = client.post("/v1/models/snap/versions/1/detect", headers=a, data=events, files={
+        "file": (entry["file"], (folder / entry["file"]).read_bytes(), "text/csv")}).json()
+    answer = client.post("/v1/models/snap/versions/1/detect", headers=a, data=events, files={
+        "file": ("narrow.csv", narrow.read_bytes(), "text/csv")})
+    assert answer.status_code == 200, answer.text
+    found = answer.json()
+    assert found["detections"] == expected["detections"] and found["detections"]
+    assert found["stream"] == expected["stream"] and counts(app) == before
+    (tmp_path / "snap.zip").write_bytes(bundle)
+    done = subprocess.run([TRANSIENT, "detect", str(tmp_path / "snap.zip"), str(narrow),
+                           "--events", events["events"], "--json"],
+                          capture_output=True, text=True, check=True)
+    assert json.loads(done.stdout)["detections"] == expected["detections"]
+    others = [c for c in full.channels if c not in own]  # every channel but the model's
+    lacking = tmp_path / "lacking.csv"
+    np.savetxt(lacking, full.data[:, [full.channels.index(c) for c in others]],
+               delimiter=",", header=",".join(others), comments="")
+    missing = client.post("/v1/models/snap/versions/1/detect", headers=a, files={
+        "file": ("lacking.csv", lacking.read_bytes(), "text/csv")})
+    assert missing.status_code == 422 and own[0] in missing.json()["detail"]
+    assert counts(app) == before
+
+
 def test_jobs_finishing_at_the_same_moment_get_distinct_versions(registered):
     app, _, _, _, job, _ = registered
     sessions = make_sessionmaker(app.state.engine)

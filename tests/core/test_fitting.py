@@ -54,7 +54,8 @@ def test_a_trained_detector_scans_as_it_streams_and_as_it_was_validated(snap, ki
     validation = [r for r in snap.recordings if r.name in result.validation_names]
     scanned = det.scan(validation[0].data)
     det.reset()
-    pushed = np.array([np.nan if (s := det.push(x)) is None else s for x in validation[0].data])
+    pushed = np.array([np.nan if (s := det.score_sample(x)) is None else s
+                       for x in validation[0].data])
     np.testing.assert_allclose(pushed, scanned, rtol=1e-9, atol=1e-9)
     # the validation windows' scores are the runtime's scores at their anchors + npost
     ws = result.validation_windows

@@ -16,7 +16,7 @@ from tests.core.test_runtime import CHANNELS, KINDS, make_detector, recording
 
 
 def pushed_scores(det: Detector, data: np.ndarray) -> np.ndarray:
-    return np.array([np.nan if (s := det.push(row)) is None else s for row in data])
+    return np.array([np.nan if (s := det.score_sample(row)) is None else s for row in data])
 
 
 def assert_streams_as_it_scans(det: Detector, data: np.ndarray) -> None:
@@ -72,7 +72,7 @@ def test_a_pickled_or_copied_detector_continues_the_stream(kind, offset):
     scanned = det.scan(data)
     det.reset()
     for row in data[:40]:
-        det.push(row)
+        det.score_sample(row)
     for clone in (pickle.loads(pickle.dumps(det)), copy.deepcopy(det)):
         rest = pushed_scores(clone, data[40:])
         np.testing.assert_allclose(rest, scanned[40:], rtol=1e-12, atol=1e-12)
@@ -85,15 +85,15 @@ def test_push_accepts_lists_and_other_dtypes_and_rejects_a_wrong_width():
     data = recording().data
     scanned = det.scan(data)
     det.reset()
-    pushed = [det.push(list(row)) for row in data]
+    pushed = [det.score_sample(list(row)) for row in data]
     assert pushed[-1] == pytest.approx(scanned[-1], rel=1e-12)
     det.reset()
-    pushed = [det.push(row.astype(np.float32)) for row in data]
+    pushed = [det.score_sample(row.astype(np.float32)) for row in data]
     assert pushed[-1] == pytest.approx(det.scan(data.astype(np.float32))[-1], rel=1e-12)
     with pytest.raises(ValueError, match="expected a sample of 4 values"):
-        det.push(np.zeros(3))
+        det.score_sample(np.zeros(3))
     with pytest.raises(ValueError, match="expected a sample of 4 values"):
-        det.push(np.zeros(5))
+        det.score_sample(np.zeros(5))
 
 
 def test_parameters_the_fast_scorer_cannot_take_fall_back_to_the_generic_one():
@@ -103,19 +103,19 @@ def test_parameters_the_fast_scorer_cannot_take_fall_back_to_the_generic_one():
         det.scan(recording().data)
     with pytest.raises(ValueError):  # push fails the same way, on its first window
         for row in recording().data:
-            det.push(row)
+            det.score_sample(row)
     unknown = make_detector("ls", "window")
     unknown.kind = "mystery"
     with pytest.raises(ValueError, match="unknown classifier kind"):
         for row in recording().data:
-            unknown.push(row)
+            unknown.score_sample(row)
 
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_measure_latency_reports_percentiles_and_leaves_a_fresh_stream(kind):
     det = make_detector(kind, "baseline")
     data = recording().data
-    half = [det.push(row) for row in data[:50]]  # a stream in progress …
+    half = [det.score_sample(row) for row in data[:50]]  # a stream in progress …
     assert half[-1] is not None
     latency = measure_latency(det, n=300)
     assert set(latency) == {"push_p50_us", "push_p99_us", "samples", "machine"}
@@ -134,9 +134,9 @@ def test_measure_latency_cycles_through_given_samples():
     assert times.shape == (100,) and times.dtype == np.int64 and (times > 0).all()
     latency = measure_latency(det, data, n=100)
     assert latency["samples"] == 100
-    assert det.push(data[0]) is None  # reset afterwards
+    assert det.score_sample(data[0]) is None  # reset afterwards
     with pytest.raises(ValueError, match="T×4"):
-        measure_latency(det, data[:, :2])
+        measure_latency(det, data[:, :3])  # 2 columns are the model's own: accepted
     with pytest.raises(ValueError, match="n must be"):
         measure_latency(det, n=0)
 

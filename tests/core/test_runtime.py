@@ -3,10 +3,12 @@
 import io
 import json
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import core.runtime
 from core.bundle import BundleError, read_bundle, read_test_vectors, write_bundle
 from core.preprocessing import Preprocessing
 from core.recordings import Event, Recording
@@ -75,13 +77,13 @@ def test_scan_equals_pushing_samples_one_by_one(kind, offset):
     det = make_detector(kind, offset)
     data = recording().data
     scanned = det.scan(data)
-    pushed = np.array([np.nan if (s := det.push(row)) is None else s for row in data])
+    pushed = np.array([np.nan if (s := det.score_sample(row)) is None else s for row in data])
     np.testing.assert_array_equal(np.isnan(scanned), np.isnan(pushed))
     np.testing.assert_allclose(pushed, scanned, rtol=1e-12, atol=1e-12)
     first = (15 - 1) if offset == "baseline" else NPRE + NPOST
     assert np.isnan(scanned[:first]).all() and not np.isnan(scanned[first:]).any()
     det.reset()  # a new stream starts from scratch
-    again = [det.push(row) for row in data[: first + 1]]
+    again = [det.score_sample(row) for row in data[: first + 1]]
     assert again[:-1] == [None] * first and again[-1] == pytest.approx(scanned[first])
 
 
@@ -124,10 +126,11 @@ def test_bundle_round_trip_is_byte_identical_and_reproduces_scores(kind, tmp_pat
     np.testing.assert_array_equal(loaded.score_windows(vectors["windows"]), vectors["scores"])
     with zipfile.ZipFile(io.BytesIO(first)) as zf:
         names = zf.namelist()
-        assert names == [
-            "manifest.json", "model.npz", "model.onnx", "test_vectors.npz", "README.txt"
-        ]
-        assert "Detector" in zf.read("README.txt").decode()
+        assert names == ["manifest.json", "model.npz", "model.onnx", "test_vectors.npz",
+                         "transient_runtime.py", "README.txt"]
+        assert "transient_runtime" in zf.read("README.txt").decode()
+        # the runtime module itself, byte for byte, not a second implementation
+        assert zf.read("transient_runtime.py") == Path(core.runtime.__file__).read_bytes()
 
 
 def _rezip(payload: bytes, replace: dict) -> bytes:
