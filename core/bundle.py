@@ -1,5 +1,6 @@
-"""The bundle zip of SPEC §4: manifest.json, model.npz, model.onnx, test_vectors.npz,
-transient_runtime.py (the source of :mod:`core.runtime`, byte for byte), README.txt.
+"""The bundle zip of SPEC §4: manifest.json, model.npz, model.onnx, model.c + model.h
+(:mod:`core.c_export`), test_vectors.npz, transient_runtime.py (the source of
+:mod:`core.runtime`, byte for byte), README.txt.
 
 ``model.onnx`` (:mod:`core.onnx_export`) scores preprocessed windows as the numpy runtime
 does, for controllers that run ONNX rather than Python; :func:`read_bundle` ignores it.
@@ -102,7 +103,8 @@ counted, what `transient detect` reports and what push() returns.
 
 Files: manifest.json (all of this, machine-readable: "trigger", "preprocessing", ...),
 model.npz (parameters), transient_runtime.py (the runtime; numpy and the standard library
-only), model.onnx, test_vectors.npz (preprocessed windows and their expected scores).
+only), model.onnx, model.c + model.h (C99, libm only), test_vectors.npz (preprocessed
+windows and their expected scores).
 
 Python with numpy alone: in the folder this bundle was unzipped into, with a CSV file
 recording.csv whose header row names the channels ({channels}; other columns are
@@ -123,6 +125,15 @@ push() takes one sample: the values of {channels} in that order, or a dict by ch
 name (extra names are ignored); so do scan() and detect() for whole recordings (a dict
 of columns, or a T x {n_channels} array). Offset removal ("{offset}") and the per-channel
 scale are applied inside the detector on raw samples.
+
+In C (C99, no allocation, libm only; build with cc -std=c99 -O2 your.c model.c -lm):
+
+    #include "model.h"
+    static transient_detector det;       /* all buffers inside, sizes fixed at compile time */
+    transient_init(&det);
+    /* per sample: double sample[TRANSIENT_CHANNELS] = {{{c_sample}}}; */
+    if (transient_push(&det, sample)) stop_motion();   /* 1 once per detection, as push() */
+    transient_reset(&det);               /* a new motion: unlatches mode "first" */
 
 Or run model.onnx, e.g. with onnxruntime. Its input "windows" is float32
 [batch, window, channels]: {length} samples (npre+1+npost) of the channels {channels},
@@ -147,6 +158,7 @@ def readme_text(detector: Detector, manifest: Mapping[str, Any]) -> str:
         length=detector.window_length, threshold=detector.threshold, mode=detector.mode,
         refractory=detector.refractory, arming_s=detector.arming_s, arming=detector.arming,
         n_channels=len(detector.channels), offset=detector.preprocessing.offset,
+        c_sample=", ".join(detector.channels),
     )
 
 
@@ -155,6 +167,13 @@ def onnx_entry(detector: Detector) -> dict[str, Any]:
     from .onnx_export import onnx_manifest_entry
 
     return onnx_manifest_entry(detector)
+
+
+def c_files(detector: Detector) -> tuple[bytes, bytes]:
+    """``model.c`` and ``model.h``: the detector in dependency-free C99."""
+    from .c_export import c_header, c_source
+
+    return c_source(detector).encode(), c_header(detector).encode()
 
 
 def onnx_model(detector: Detector) -> bytes:
@@ -192,6 +211,9 @@ def write_bundle(
         _zip_member(zf, "manifest.json", json.dumps(full, indent=1, sort_keys=True).encode())
         _zip_member(zf, "model.npz", npz_bytes(detector.params))
         _zip_member(zf, "model.onnx", onnx_model(detector))
+        source, header = c_files(detector)
+        _zip_member(zf, "model.c", source)
+        _zip_member(zf, "model.h", header)
         _zip_member(zf, "test_vectors.npz", npz_bytes(vectors))
         _zip_member(zf, RUNTIME_FILE, runtime_source())
         _zip_member(zf, "README.txt", readme.encode())

@@ -126,8 +126,8 @@ def test_bundle_round_trip_is_byte_identical_and_reproduces_scores(kind, tmp_pat
     np.testing.assert_array_equal(loaded.score_windows(vectors["windows"]), vectors["scores"])
     with zipfile.ZipFile(io.BytesIO(first)) as zf:
         names = zf.namelist()
-        assert names == ["manifest.json", "model.npz", "model.onnx", "test_vectors.npz",
-                         "transient_runtime.py", "README.txt"]
+        assert names == ["manifest.json", "model.npz", "model.onnx", "model.c", "model.h",
+                         "test_vectors.npz", "transient_runtime.py", "README.txt"]
         assert "transient_runtime" in zf.read("README.txt").decode()
         # the runtime module itself, byte for byte, not a second implementation
         assert zf.read("transient_runtime.py") == Path(core.runtime.__file__).read_bytes()
