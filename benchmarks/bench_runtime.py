@@ -18,13 +18,21 @@ call on a freshly assembled window per sample, kept below as ``legacy_push``). O
 exported ``model.onnx`` (``core.onnx_export.detector_to_onnx``) in onnxruntime on the same
 preprocessed windows: batch windows/s (default threads, median of ``--runs``) and one
 ``session.run`` per window (1 thread, as a controller loop would call it) p50/p99.
+
+``--c``: instead, the push latency of the bundle's ``model.c`` (``core.c_export``, built
+with ``cc -std=c99 -O2``; each ``transient_push`` timed with ``clock_gettime``) beside
+numpy's ``Detector.push`` and onnxruntime's one-window ``session.run``, p50/p99 as the
+median over ``--runs`` runs of ``--pushes`` pushes each.
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -165,15 +173,105 @@ def onnx_figures(det: Detector, X: np.ndarray, runs: int, n_single: int) -> dict
     return {"batch": windows.shape[0] / t_batch, "p50": p50, "p99": p99, "gap": gap}
 
 
+C_BENCH = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "model.h"
+
+/* bench T WARMUP N < T samples (doubles): N timed pushes cycling through the samples;
+ * prints one push time in ns per line. */
+int main(int argc, char **argv)
+{
+    static transient_detector d;
+    long t = atol(argv[1]), warmup = atol(argv[2]), n = atol(argv[3]), i;
+    double *samples = malloc(sizeof(double) * TRANSIENT_CHANNELS * t);
+    long *ns = malloc(sizeof(long) * n);
+    struct timespec a, b;
+    volatile int sink = 0;
+    if (argc < 4 || !samples || !ns ||
+        fread(samples, sizeof(double) * TRANSIENT_CHANNELS, t, stdin) != (size_t)t)
+        return 2;
+    transient_init(&d);
+    for (i = 0; i < warmup; ++i)
+        sink += transient_push(&d, samples + (i % t) * TRANSIENT_CHANNELS);
+    for (i = 0; i < n; ++i) {
+        const double *s = samples + ((warmup + i) % t) * TRANSIENT_CHANNELS;
+        clock_gettime(CLOCK_MONOTONIC, &a);
+        sink += transient_push(&d, s);
+        clock_gettime(CLOCK_MONOTONIC, &b);
+        ns[i] = (b.tv_sec - a.tv_sec) * 1000000000L + (b.tv_nsec - a.tv_nsec);
+    }
+    for (i = 0; i < n; ++i)
+        printf("%ld\n", ns[i]);
+    return sink < 0;
+}
+"""
+
+
+def c_push_times(det: Detector, data: np.ndarray, n: int, folder: Path) -> np.ndarray:
+    """Nanoseconds of ``n`` ``transient_push`` calls of the detector's generated C."""
+    from core.c_export import c_header, c_source
+
+    program = folder / f"bench_{det.kind}_{det.preprocessing.offset}_{det.window_length}"
+    (folder / "model.c").write_text(c_source(det))
+    (folder / "model.h").write_text(c_header(det))
+    (folder / "bench.c").write_text(C_BENCH)
+    subprocess.run([shutil.which("cc") or "cc", "-std=c99", "-O2", "-o", str(program),
+                    "bench.c", "model.c", "-lm"], cwd=folder, check=True)
+    own = np.ascontiguousarray(data[:, list(det.channel_indices)], dtype=np.float64)
+    warmup = max(det.window_length, det.preprocessing.baseline_samples) + 200
+    done = subprocess.run([str(program), str(len(own)), str(warmup), str(n)],
+                          input=own.tobytes(), capture_output=True, check=True)
+    return np.array(done.stdout.split(), dtype=np.int64)
+
+
+def median_percentiles(runs: list[np.ndarray]) -> tuple[float, float]:
+    """p50 and p99 in µs, each the median over the runs."""
+    p = np.array([np.percentile(t / 1000, [50, 99]) for t in runs])
+    return float(np.median(p[:, 0])), float(np.median(p[:, 1]))
+
+
+def c_table(args: argparse.Namespace, data: np.ndarray, rng) -> None:
+    print(f"command: .venv/bin/python benchmarks/bench_runtime.py --c --pushes {args.pushes} "
+          f"--runs {args.runs}\nmachine: {machine()}\n")
+    print("| detector | offset | D | C push p50 / p99 µs | numpy push p50 / p99 µs | "
+          "ONNX 1-window p50 / p99 µs | numpy ÷ C (p50) |")
+    print("|---|---|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory() as scratch:
+        for config in CONFIGS:
+            name, _, npre, npost, _, note = config
+            for offset in ("baseline", "window"):
+                det = make_detector(config, offset, data, rng)
+                X, _ = det.windows(data)
+                c50, c99 = median_percentiles([c_push_times(det, data, args.pushes,
+                                                            Path(scratch))
+                                               for _ in range(args.runs)])
+                n50, n99 = median_percentiles([push_times(det, data, args.pushes)
+                                               for _ in range(args.runs)])
+                onnx = [onnx_figures(det, X, 1, args.pushes) for _ in range(args.runs)]
+                o50 = statistics.median(o["p50"] for o in onnx)
+                o99 = statistics.median(o["p99"] for o in onnx)
+                label = f"`{name}` {note}, npre {npre}, npost {npost}"
+                print(f"| {label} | {offset} | {X.shape[1]} | {c50:.2f} / {c99:.2f} | "
+                      f"{n50:.1f} / {n99:.1f} | {o50:.1f} / {o99:.1f} | {n50 / c50:.0f}× |")
+                sys.stdout.flush()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pushes", type=int, default=20_000)
     parser.add_argument("--legacy-pushes", type=int, default=5_000)
     parser.add_argument("--runs", type=int, default=7)
     parser.add_argument("--skip-onnx", action="store_true")
+    parser.add_argument("--c", action="store_true", help="C push latency beside numpy's")
     args = parser.parse_args()
     rng = np.random.default_rng(0)
     data = make_recording()
+    if args.c:
+        c_table(args, data, rng)
+        return
     print(f"command: .venv/bin/python benchmarks/bench_runtime.py --pushes {args.pushes} "
           f"--runs {args.runs}\nmachine: {machine()}\n")
     print(f"one recording, {N_SAMPLES:,} samples × 6 channels; scan/ONNX batch: median of "

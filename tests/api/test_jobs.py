@@ -176,6 +176,7 @@ BAD_SUBMISSIONS = [
     ("one group only", "one group", 422, "dataset_id"),
     ("invalid stage setting", {"stage_settings": {"n_max": 0}}, 422, "stage_settings"),
     ("non-integer setting", {"settings": {"seeds": 1.5}}, 422, "settings"),
+    ("negative arming time", {"settings": {"arming_s": -0.1}}, 422, "settings"),
     ("non-list grid", {"stage_settings": {"primal_P": 5}}, 422, "stage_settings"),
     ("string grid", {"stage_settings": {"primal_P": "abc"}}, 422, "stage_settings"),
     ("fractional n_max", {"stage_settings": {"n_max": 2.5}}, 422, "stage_settings"),
