@@ -1,4 +1,5 @@
-"""Streaming edge cases of Detector.push (fast per-kind scorers) and measure_latency (SPEC §4).
+"""Streaming edge cases of Detector.score_sample and push (fast per-kind scorers) and
+measure_latency (SPEC §4).
 
 No timed assertions: only the structure of the latency record and that measuring leaves
 the detector as a fresh stream.

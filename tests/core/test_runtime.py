@@ -162,3 +162,36 @@ def test_scan_rejects_a_recording_with_other_columns():
     det = make_detector("ls", "window")
     with pytest.raises(ValueError, match="T×4"):
         det.scan(np.zeros((50, 3)))
+
+
+def test_load_reads_the_zip_its_bytes_or_the_unzipped_folder(tmp_path):
+    import core.runtime as tr
+
+    det = make_detector("rnn", "baseline")
+    data = recording().data
+    payload = write_bundle(det, tmp_path / "b.zip")
+    folder = tmp_path / "unzipped"
+    with zipfile.ZipFile(tmp_path / "b.zip") as zf:
+        zf.extractall(folder)
+    for source in (tmp_path / "b.zip", str(tmp_path / "b.zip"), payload, folder, str(folder)):
+        np.testing.assert_array_equal(tr.load(source).scan(data), det.scan(data))
+    assert tr.read_test_vectors(folder).keys() == read_test_vectors(payload).keys()
+    (folder / "model.npz").unlink()
+    with pytest.raises(BundleError, match=r"bundle has no model\.npz"):
+        tr.load(folder)
+
+
+def test_read_csv_gives_columns_by_header_name(tmp_path):
+    import core.runtime as tr
+
+    path = tmp_path / "r.csv"
+    path.write_text("t,Fz,Fx\n0.0,1.5,2\n0.004,-1e-3,3\n\n")
+    columns = tr.read_csv(path)
+    assert list(columns) == ["t", "Fz", "Fx"]
+    np.testing.assert_array_equal(columns["Fz"], [1.5, -1e-3])
+    path.write_text("Fz,Fx\n1,oops\n")
+    with pytest.raises(ValueError, match="not a numeric CSV"):
+        tr.read_csv(path)
+    path.write_text("")
+    with pytest.raises(ValueError, match="header row"):
+        tr.read_csv(path)
