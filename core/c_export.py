@@ -275,7 +275,9 @@ _SCORERS: dict[str, Callable] = {
 
 def _settings(det: Detector) -> dict:
     return {
-        "kind": det.kind, "channels": ", ".join(det.channels), "rate": det.sample_rate_hz,
+        # the names go into a comment: a "*/" in one must not end it
+        "kind": det.kind, "channels": ", ".join(det.channels).replace("*/", "* /"),
+        "rate": det.sample_rate_hz,
         "npre": det.npre, "npost": det.npost, "length": det.window_length,
         "offset": det.preprocessing.offset, "threshold": _number(det.threshold),
         "mode": det.mode, "refractory": det.refractory, "arming": det.arming,

@@ -171,3 +171,14 @@ def test_non_finite_parameters_and_unknown_kinds_have_no_c_export():
     det.kind = "forest"
     with pytest.raises(ValueError, match="no C export"):
         c_source(det)
+
+
+def test_channel_names_that_look_like_c_are_quoted_and_compile(tmp_path):
+    base = make_detector("ls", "window")
+    det = Detector(kind="ls", params=base.params, dataset_channels=('F"x', "Fy", "F*/z", "T\\x"),
+                   channel_indices=base.channel_indices, npre=base.npre, npost=base.npost,
+                   preprocessing=base.preprocessing, sample_rate_hz=250.0)
+    X, _ = det.windows(recording().data)
+    bundle = write_bundle(det, io.BytesIO(), test_windows=X[:5])
+    assert assert_c_matches(det, bundle, [recording(n=200).data], tmp_path) >= 0
+    assert '"F*/z", "F\\"x"' in c_source(det)
