@@ -213,19 +213,35 @@ def _kernel(p) -> str:
             + f"#define N_SUPPORT {sv.shape[0]}\n"
             + f"static const double LENGTH_SCALE = {_scalar(p, 'length_scale')};\n"
             + f"static const double INTERCEPT = {_scalar(p, 'intercept')};\n" + """
+/* ||x - z||^2 in four partial sums: one running sum would wait on every addition. */
+static double squared_distance(const double *x, const double *z)
+{
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0, d;
+    int f = 0;
+    for (; f + 4 <= TRANSIENT_FEATURES; f += 4) {
+        d = x[f] - z[f];
+        s0 += d * d;
+        d = x[f + 1] - z[f + 1];
+        s1 += d * d;
+        d = x[f + 2] - z[f + 2];
+        s2 += d * d;
+        d = x[f + 3] - z[f + 3];
+        s3 += d * d;
+    }
+    for (; f < TRANSIENT_FEATURES; ++f) {
+        d = x[f] - z[f];
+        s0 += d * d;
+    }
+    return (s0 + s1) + (s2 + s3);
+}
+
 double transient_score_window(const double *x)
 {
     double s = 0.0;
-    int i, f;
-    for (i = 0; i < N_SUPPORT; ++i) {
-        const double *z = SUPPORT + (long)i * TRANSIENT_FEATURES;
-        double sq = 0.0;
-        for (f = 0; f < TRANSIENT_FEATURES; ++f) {
-            const double diff = x[f] - z[f];
-            sq += diff * diff;
-        }
-        s += DUAL[i] * exp(-sq / LENGTH_SCALE);
-    }
+    int i;
+    for (i = 0; i < N_SUPPORT; ++i)
+        s += DUAL[i] * exp(-squared_distance(x, SUPPORT + (long)i * TRANSIENT_FEATURES)
+                           / LENGTH_SCALE);
     return s + INTERCEPT;
 }
 """)
