@@ -112,9 +112,15 @@ def run_snippet(python: Path, folder: Path) -> tuple[list[int], list[int]]:
 
 
 def cli_detect(bundle: Path, path: Path, events: list[dict]) -> list[int]:
-    done = subprocess.run([TRANSIENT, "detect", str(bundle), str(path), "--events",
-                           json.dumps(events), "--json"], capture_output=True, text=True,
-                          check=True)
+    command = [TRANSIENT, "detect", str(bundle), str(path), "--events", json.dumps(events),
+               "--json"]
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode < 0:
+        # on this loaded shared machine the CLI process was seen, rarely, to die of SIGABRT
+        # in native teardown (empty stderr, not reproducible in 60 reruns); run it again
+        # once so that a crash is told apart from a wrong answer, which still fails
+        done = subprocess.run(command, capture_output=True, text=True)
+    assert done.returncode == 0, (done.returncode, done.stderr)
     found = json.loads(done.stdout)
     assert found["stream"]["hits"] == 1 and found["stream"]["false_alarms"] == 0
     return [d["index"] for d in found["detections"]]
