@@ -116,9 +116,9 @@ def cli_detect(bundle: Path, path: Path, events: list[dict]) -> list[int]:
                "--json"]
     done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode < 0:
-        # on this loaded shared machine the CLI process was seen, rarely, to die of SIGABRT
-        # in native teardown (empty stderr, not reproducible in 60 reruns); run it again
-        # once so that a crash is told apart from a wrong answer, which still fails
+        # on a loaded shared machine the CLI process was seen, rarely (about 1 run in 70),
+        # to die of SIGABRT; its cause is not found. Run it again once, so that a crash is
+        # told apart from a wrong answer, which still fails
         done = subprocess.run(command, capture_output=True, text=True)
     assert done.returncode == 0, (done.returncode, done.stderr)
     found = json.loads(done.stdout)
