@@ -3,10 +3,12 @@
 import io
 import json
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import core.runtime
 from core.bundle import BundleError, read_bundle, read_test_vectors, write_bundle
 from core.preprocessing import Preprocessing
 from core.recordings import Event, Recording
@@ -75,13 +77,13 @@ def test_scan_equals_pushing_samples_one_by_one(kind, offset):
     det = make_detector(kind, offset)
     data = recording().data
     scanned = det.scan(data)
-    pushed = np.array([np.nan if (s := det.push(row)) is None else s for row in data])
+    pushed = np.array([np.nan if (s := det.score_sample(row)) is None else s for row in data])
     np.testing.assert_array_equal(np.isnan(scanned), np.isnan(pushed))
     np.testing.assert_allclose(pushed, scanned, rtol=1e-12, atol=1e-12)
     first = (15 - 1) if offset == "baseline" else NPRE + NPOST
     assert np.isnan(scanned[:first]).all() and not np.isnan(scanned[first:]).any()
     det.reset()  # a new stream starts from scratch
-    again = [det.push(row) for row in data[: first + 1]]
+    again = [det.score_sample(row) for row in data[: first + 1]]
     assert again[:-1] == [None] * first and again[-1] == pytest.approx(scanned[first])
 
 
@@ -124,10 +126,11 @@ def test_bundle_round_trip_is_byte_identical_and_reproduces_scores(kind, tmp_pat
     np.testing.assert_array_equal(loaded.score_windows(vectors["windows"]), vectors["scores"])
     with zipfile.ZipFile(io.BytesIO(first)) as zf:
         names = zf.namelist()
-        assert names == [
-            "manifest.json", "model.npz", "model.onnx", "test_vectors.npz", "README.txt"
-        ]
-        assert "Detector" in zf.read("README.txt").decode()
+        assert names == ["manifest.json", "model.npz", "model.onnx", "model.c", "model.h",
+                         "test_vectors.npz", "transient_runtime.py", "README.txt"]
+        assert "transient_runtime" in zf.read("README.txt").decode()
+        # the runtime module itself, byte for byte, not a second implementation
+        assert zf.read("transient_runtime.py") == Path(core.runtime.__file__).read_bytes()
 
 
 def _rezip(payload: bytes, replace: dict) -> bytes:
@@ -159,3 +162,36 @@ def test_scan_rejects_a_recording_with_other_columns():
     det = make_detector("ls", "window")
     with pytest.raises(ValueError, match="T×4"):
         det.scan(np.zeros((50, 3)))
+
+
+def test_load_reads_the_zip_its_bytes_or_the_unzipped_folder(tmp_path):
+    import core.runtime as tr
+
+    det = make_detector("rnn", "baseline")
+    data = recording().data
+    payload = write_bundle(det, tmp_path / "b.zip")
+    folder = tmp_path / "unzipped"
+    with zipfile.ZipFile(tmp_path / "b.zip") as zf:
+        zf.extractall(folder)
+    for source in (tmp_path / "b.zip", str(tmp_path / "b.zip"), payload, folder, str(folder)):
+        np.testing.assert_array_equal(tr.load(source).scan(data), det.scan(data))
+    assert tr.read_test_vectors(folder).keys() == read_test_vectors(payload).keys()
+    (folder / "model.npz").unlink()
+    with pytest.raises(BundleError, match=r"bundle has no model\.npz"):
+        tr.load(folder)
+
+
+def test_read_csv_gives_columns_by_header_name(tmp_path):
+    import core.runtime as tr
+
+    path = tmp_path / "r.csv"
+    path.write_text("t,Fz,Fx\n0.0,1.5,2\n0.004,-1e-3,3\n\n")
+    columns = tr.read_csv(path)
+    assert list(columns) == ["t", "Fz", "Fx"]
+    np.testing.assert_array_equal(columns["Fz"], [1.5, -1e-3])
+    path.write_text("Fz,Fx\n1,oops\n")
+    with pytest.raises(ValueError, match="not a numeric CSV"):
+        tr.read_csv(path)
+    path.write_text("")
+    with pytest.raises(ValueError, match="header row"):
+        tr.read_csv(path)
