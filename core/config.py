@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
-from .recordings import Dataset
+from .recordings import Dataset, Recording
 
 REPLAY_MODES = ("first", "continuous")
 
@@ -39,8 +40,10 @@ class Settings:
     """Every knob of training and evaluation; defaults as in SPEC §3 and S.
 
     ``offset`` and ``replay`` may be ``"auto"``: :meth:`resolve` turns them into
-    ``baseline``/``first`` when every recording holds exactly one event of the label (one
-    guarded motion each) and into ``window``/``continuous`` otherwise (long logs).
+    ``baseline``/``first`` when every recording that holds the label holds exactly one
+    event of it (one guarded motion each) and into ``window``/``continuous`` otherwise
+    (long logs). ``test_fraction`` of the groups (at least one, when there are ≥ 4) is held
+    out as the test set, ``validation_fraction`` of the others validates.
     ``max_delay`` (samples) widens a stream-replay hit interval after the event;
     ``refractory`` (samples, continuous replay) defaults to the window length;
     ``threshold_horizon_s`` bounds how late the threshold baseline may fire after an event.
@@ -53,6 +56,7 @@ class Settings:
     mining_iterations: int = 10
     seeds: int = 10
     validation_fraction: float = 0.5
+    test_fraction: float = 0.25
     offset: str = "auto"
     baseline_samples: int = 25
     replay: str = "auto"
@@ -70,6 +74,7 @@ class Settings:
             (self.mining_iterations >= 1, "mining_iterations must be ≥ 1"),
             (self.seeds >= 1, "seeds must be ≥ 1"),
             (0 < self.validation_fraction < 1, "validation_fraction must be in (0, 1)"),
+            (0 <= self.test_fraction < 1, "test_fraction must be in [0, 1)"),
             (self.offset in ("auto", "baseline", "window"), "offset must be auto|baseline|window"),
             (self.baseline_samples >= 1, "baseline_samples must be ≥ 1"),
             (self.replay in ("auto", *REPLAY_MODES), "replay must be auto|first|continuous"),
@@ -81,9 +86,15 @@ class Settings:
             if not ok:
                 raise ValueError(message)
 
-    def resolve(self, dataset: Dataset, label: str) -> Settings:
-        """Settings with ``auto`` modes decided from the dataset (SPEC §3 defaults)."""
-        single = all(len(r.event_indices(label)) == 1 for r in dataset.recordings)
+    def resolve(self, recordings: Dataset | Iterable[Recording], label: str) -> Settings:
+        """Settings with ``auto`` modes decided from the recordings (SPEC §3 defaults).
+
+        Only the recordings that hold the label decide: one without any event of it (a
+        stretch of background, which S recommends adding) does not turn a set of guarded
+        motions into a "long log".
+        """
+        counts = [len(r.event_indices(label)) for r in recordings]
+        single = all(c == 1 for c in counts if c > 0)
         return replace(
             self,
             offset=("baseline" if single else "window") if self.offset == "auto" else self.offset,

@@ -2,8 +2,10 @@
 
 Split by group, fit the preprocessing on the training recordings, train with hard-negative
 mining, wrap the model in the runtime :class:`~core.runtime.Detector`, and evaluate it on
-the validation recordings: window metrics, stream replay and the threshold baseline. The
-result's :meth:`FitResult.selected` has the shape of SPEC §5's ``selected``.
+the validation recordings (window metrics, stream replay and the threshold baseline) and,
+apart, on the test recordings (window metrics and stream replay: the test groups are
+touched here only, by the detector that ships). The result's :meth:`FitResult.selected`
+has the shape of SPEC §5's ``selected``.
 """
 
 from __future__ import annotations
@@ -51,7 +53,8 @@ def build_classifier(config: DetectorConfig, settings: Settings, seed: int) -> B
 
 @dataclass(eq=False)
 class FitResult:
-    """A trained detector with its evaluation on the validation recordings."""
+    """A trained detector with its evaluation on the validation recordings and, when the
+    split has a test set, on the test recordings (``test`` None otherwise)."""
 
     config: DetectorConfig
     settings: Settings
@@ -65,9 +68,18 @@ class FitResult:
     replay: list[ReplayOutcome]
     baseline: ThresholdBaseline | None
     baseline_replay: list[ReplayOutcome]
+    test: PartEvaluation | None = None
+    seed: int | None = None
 
     def stream(self) -> dict:
         return summarise_replay(self.replay, self.detector.sample_rate_hz)
+
+    def test_figures(self) -> dict | None:
+        """SPEC §5 ``selected.test``: window metrics and stream replay on the test groups."""
+        if self.test is None:
+            return None
+        return {"window": _window_figures(self.test.window),
+                "stream": summarise_replay(self.test.replay, self.detector.sample_rate_hz)}
 
     def threshold_baseline(self) -> dict | None:
         if self.baseline is None:
@@ -102,15 +114,29 @@ class FitResult:
         return self.validation_windows.X[np.sort(np.concatenate([positives, background]))]
 
     def selected(self, initial: str | None = None) -> dict[str, Any]:
-        """SPEC §5 ``selected``: configuration, validation metrics, threshold baseline."""
-        window = {k: self.window[k] for k in ("fp", "fn", "cost", "precision", "recall", "f1")}
+        """SPEC §5 ``selected``: configuration, the seed that trained it, validation and
+        test metrics, threshold baseline."""
         return {
             **self.config.to_dict(),
             "params": self.classifier_params(),
             "initial": initial,
-            "validation": {"window": window, "stream": self.stream()},
+            "seed": self.seed,
+            "validation": {"window": _window_figures(self.window), "stream": self.stream()},
+            "test": self.test_figures(),
             "threshold_baseline": self.threshold_baseline(),
         }
+
+
+@dataclass(eq=False)
+class PartEvaluation:
+    """The detector on the windows and recordings of one part (the test set)."""
+
+    window: dict
+    replay: list[ReplayOutcome]
+
+
+def _window_figures(window: dict) -> dict:
+    return {k: window[k] for k in ("fp", "fn", "cost", "precision", "recall", "f1")}
 
 
 def fit_detector(
@@ -125,12 +151,20 @@ def fit_detector(
     return fit_prepared(PreparedData.build(dataset, label, settings, seed), config, seed=seed)
 
 
-def fit_prepared(data: PreparedData, config: DetectorConfig, *, seed: int) -> FitResult:
-    """:func:`fit_detector` on already prepared data (the search's final stage calls this)."""
+def fit_prepared(data: PreparedData, config: DetectorConfig, *, seed: int,
+                 training_seed: int | None = None) -> FitResult:
+    """:func:`fit_detector` on already prepared data (the search's final stage calls this).
+
+    ``training_seed`` is the seed of hard-negative mining's initial selection; the search
+    passes the seed of one of its own evaluations of the configuration, so the detector
+    that ships is that evaluation retrained identically (same windows, same selection,
+    same cost). Without it, a seed is derived from ``seed``.
+    """
     settings = data.settings
     channels = config.channel_indices(data.channels)
     train_windows, validation_windows = data.windows(channels, config.npre, config.npost)
-    training_seed = derive_seed(seed, "final", config.kind)
+    if training_seed is None:
+        training_seed = derive_seed(seed, "final", config.kind)
     model, trace = train_with_mining(
         build_classifier(config, settings, training_seed),
         train_windows,
@@ -139,7 +173,9 @@ def fit_prepared(data: PreparedData, config: DetectorConfig, *, seed: int) -> Fi
         mining_iterations=settings.mining_iterations,
         decision_threshold=settings.decision_threshold,
     )
-    return evaluate_model(data, config, model, trace, validation_windows)
+    result = evaluate_model(data, config, model, trace, validation_windows)
+    result.seed = int(training_seed)
+    return result
 
 
 def evaluate_model(
@@ -196,6 +232,7 @@ def evaluate_model(
         if baseline is not None
         else []
     )
+    test = evaluate_part(data, detector, "test", config) if data.test is not None else None
     return FitResult(
         config=config,
         settings=settings,
@@ -209,4 +246,20 @@ def evaluate_model(
         replay=replay,
         baseline=baseline,
         baseline_replay=baseline_replay,
+        test=test,
     )
+
+
+def evaluate_part(data: PreparedData, detector: Detector, part: str,
+                  config: DetectorConfig) -> PartEvaluation:
+    """Window metrics and stream replay of ``detector`` on one part's recordings."""
+    settings = data.settings
+    windows = data.window_set(part, config.channel_indices(data.channels), config.npre,
+                              config.npost)
+    window = window_metrics(windows.y, detector.score_windows(windows.X),
+                            cost_fp=settings.cost_fp, cost_fn=settings.cost_fn,
+                            threshold=detector.threshold)
+    replay = stream_replay(detector, data.part(part), data.label,
+                           mode=settings.replay, tolerance=settings.label_tolerance,
+                           max_delay=settings.max_delay, refractory=settings.refractory)
+    return PartEvaluation(window, replay)

@@ -19,7 +19,7 @@ import numpy as np
 from .config import Settings
 from .preprocessing import Preprocessing, fit_preprocessing
 from .recordings import Dataset, Event, Recording
-from .training import PreparedRecordings, split_by_group
+from .training import PreparedRecordings, split_groups
 from .windows import WindowSet
 
 _ARRAY, _META = "recordings.npy", "prepared.json"
@@ -27,7 +27,8 @@ _ARRAY, _META = "recordings.npy", "prepared.json"
 
 @dataclass(frozen=True, eq=False)
 class PreparedData:
-    """Training and validation recordings with their preprocessing, for one event label."""
+    """Training, validation and test recordings with their preprocessing, for one event
+    label. ``test`` is None when the dataset has too few groups for a test set."""
 
     dataset: Dataset
     label: str
@@ -35,6 +36,7 @@ class PreparedData:
     seed: int
     train: Dataset
     validation: Dataset
+    test: Dataset | None
     preprocessing: Preprocessing
     digest: str
     _cache: dict = field(default_factory=dict, repr=False)
@@ -43,9 +45,11 @@ class PreparedData:
     def build(
         cls, dataset: Dataset, label: str, settings: Settings | None = None, seed: int = 0
     ) -> PreparedData:
-        """Split by group (S III-A), resolve ``auto`` modes, fit the preprocessing.
+        """Split by group (S III-A, SPEC §3), resolve ``auto`` modes, fit the preprocessing.
 
-        The recordings are taken in name order (names must be distinct).
+        The recordings are taken in name order (names must be distinct). Nothing of the
+        test recordings shapes the preparation: the automatic modes are decided by the
+        training and validation recordings, the preprocessing is fitted on training.
         """
         names = [r.name for r in dataset]
         if len(set(names)) != len(names):
@@ -54,12 +58,16 @@ class PreparedData:
             raise ValueError(f"no event labelled {label!r}; labels: {sorted(dataset.labels)}")
         # by name: the result must not depend on the order in which recordings were listed
         dataset = Dataset(tuple(sorted(dataset, key=lambda r: r.name)), dataset.name)
-        settings = (settings or Settings()).resolve(dataset, label)
+        settings = settings or Settings()
+        train, validation, test = (
+            [r for r in dataset if r.group in set(groups)]
+            for groups in split_groups(dataset.groups, settings.validation_fraction,
+                                       settings.test_fraction, seed))
+        settings = settings.resolve([*train, *validation], label)
         shortest = min(r.n_samples for r in dataset)
         if settings.offset == "baseline" and settings.baseline_samples >= shortest:
             raise ValueError(f"baseline_samples ({settings.baseline_samples}) must be shorter "
                              f"than the shortest recording ({shortest} samples)")
-        train, validation = split_by_group(dataset, settings.validation_fraction, seed)
         for part, name in ((train, "training"), (validation, "validation")):
             if not any(r.event_indices(label).size for r in part):
                 raise ValueError(f"the {name} groups hold no event labelled {label!r}")
@@ -67,18 +75,23 @@ class PreparedData:
             [r.data for r in train], settings.offset, settings.baseline_samples
         )
         return cls._assemble(dataset, label, settings, seed, {r.name for r in train},
-                             preprocessing)
+                             {r.name for r in test}, preprocessing)
 
     @classmethod
-    def _assemble(cls, dataset, label, settings, seed, train_names, preprocessing):
+    def _assemble(cls, dataset, label, settings, seed, train_names, test_names,
+                  preprocessing, stored_settings=None):
         train = dataset.select(n for n in (r.name for r in dataset) if n in train_names)
-        validation = dataset.select(r.name for r in dataset if r.name not in train_names)
-        meta = _meta(dataset, label, settings, seed, train_names, preprocessing)
+        test = dataset.select(test_names) if test_names else None
+        validation = dataset.select(r.name for r in dataset
+                                    if r.name not in train_names and r.name not in test_names)
+        meta = _meta(dataset, label, settings, seed, train_names, test_names, preprocessing)
+        if stored_settings is not None:  # hash what was stored (settings of older versions)
+            meta["settings"] = stored_settings
         digest = hashlib.sha256()
         digest.update(json.dumps(meta, sort_keys=True).encode())
         for rec in dataset:
             digest.update(rec.data.tobytes())
-        return cls(dataset, label, settings, seed, train, validation, preprocessing,
+        return cls(dataset, label, settings, seed, train, validation, test, preprocessing,
                    digest.hexdigest())
 
     @property
@@ -89,24 +102,39 @@ class PreparedData:
     def sample_rate_hz(self) -> float:
         return self.dataset.sample_rate_hz
 
+    def part(self, name: str) -> tuple[Recording, ...]:
+        """The ``train``, ``validation`` or ``test`` recordings (none without a test set)."""
+        part = {"train": self.train, "validation": self.validation, "test": self.test}[name]
+        return () if part is None else part.recordings
+
+    def split(self) -> dict[str, list[str]]:
+        """The groups of each part (SPEC §5 ``split``)."""
+        return {name: sorted({r.group for r in self.part(name)})
+                for name in ("train", "validation", "test")}
+
     def prepared(self, part: str) -> PreparedRecordings:
-        """Preprocessed signals of the ``train`` or ``validation`` recordings (cached)."""
+        """Preprocessed signals of the ``train``, ``validation`` or ``test`` recordings
+        (cached)."""
         if part not in self._cache:
-            recordings = self.train if part == "train" else self.validation
+            recordings = self.part(part)
             self._cache[part] = PreparedRecordings.build(
-                recordings.recordings, self.label, self.preprocessing
+                recordings, self.label, self.preprocessing
             )
         return self._cache[part]
 
     def windows(
         self, channels: Sequence[int], npre: int, npost: int
     ) -> tuple[WindowSet, WindowSet]:
-        """Labelled training and validation windows of one geometry."""
-        tol = self.settings.label_tolerance
-        return (
-            self.prepared("train").window_set(channels, npre, npost, tol),
-            self.prepared("validation").window_set(channels, npre, npost, tol),
-        )
+        """Labelled training and validation windows of one geometry (never the test
+        recordings: every selection uses these two)."""
+        return self.window_set("train", channels, npre, npost), self.window_set(
+            "validation", channels, npre, npost)
+
+    def window_set(self, part: str, channels: Sequence[int], npre: int, npost: int
+                   ) -> WindowSet:
+        """Labelled windows of one part and one geometry."""
+        return self.prepared(part).window_set(channels, npre, npost,
+                                              self.settings.label_tolerance)
 
     def save(self, directory: str | Path) -> Path:
         """Write the recordings as one array and the rest as JSON (see :meth:`load`)."""
@@ -123,7 +151,8 @@ class PreparedData:
     def meta(self) -> dict:
         """Everything but the samples, JSON-able, with the digest (see :meth:`from_parts`)."""
         meta = _meta(self.dataset, self.label, self.settings, self.seed,
-                     {r.name for r in self.train}, self.preprocessing)
+                     {r.name for r in self.train}, {r.name for r in self.part("test")},
+                     self.preprocessing)
         return {**meta, "digest": self.digest}
 
     @classmethod
@@ -153,15 +182,18 @@ class PreparedData:
         dataset = Dataset(tuple(recordings), meta["dataset"])
         prepared = cls._assemble(
             dataset, meta["label"], Settings.from_dict(meta["settings"]), meta["seed"],
-            set(meta["train"]), Preprocessing.from_dict(meta["preprocessing"]),
+            set(meta["train"]), set(meta.get("test", ())),
+            Preprocessing.from_dict(meta["preprocessing"]), stored_settings=meta["settings"],
         )
         if prepared.digest != meta["digest"]:
             raise ValueError(f"prepared data {where} does not match its digest")
         return prepared
 
 
-def _meta(dataset, label, settings, seed, train_names, preprocessing) -> dict:
+def _meta(dataset, label, settings, seed, train_names, test_names, preprocessing) -> dict:
+    test = {"test": sorted(test_names)} if test_names else {}  # (absent before test sets)
     return {
+        **test,
         "dataset": dataset.name,
         "label": label,
         "seed": int(seed),

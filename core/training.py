@@ -32,23 +32,39 @@ def j2(cost: float, npre: int, p2: float) -> float:
     return float(cost + p2 * npre)
 
 
+def split_groups(
+    groups: Sequence[str], validation_fraction: float, test_fraction: float, seed: int
+) -> tuple[list[str], list[str], list[str]]:
+    """Training, validation and test groups, no group in two of them (S III-A, SPEC §3).
+
+    The groups are shuffled by ``seed``. The test part takes ``round(test_fraction·n)``
+    groups — at least one, and at most all but two — when there are at least 4 groups
+    and ``test_fraction`` > 0; otherwise none. Validation takes
+    ``round(validation_fraction·m)`` of the ``m`` other groups (at least one, at most all
+    but one) and training the rest. Validation is drawn first, so that without a test set
+    the split is what it was before there was one.
+    """
+    groups = list(groups)
+    n = len(groups)
+    if n < 2:
+        raise ValueError(f"a split by group needs ≥ 2 groups, the dataset has {n}")
+    n_test = min(max(round(test_fraction * n), 1), n - 2) if n >= 4 and test_fraction > 0 else 0
+    rest = n - n_test
+    n_val = min(max(round(validation_fraction * rest), 1), rest - 1)
+    order = [groups[i] for i in np.random.default_rng(seed).permutation(n)]
+    validation, test = order[:n_val], order[n_val:n_val + n_test]
+    train = [g for g in groups if g not in set(validation) | set(test)]
+    return train, sorted(validation), sorted(test)
+
+
 def split_by_group(
     dataset: Dataset, validation_fraction: float, seed: int
 ) -> tuple[Dataset, Dataset]:
-    """Training and validation sets with no group in both (S III-A).
-
-    The groups are shuffled by ``seed`` and the first ``round(fraction·n_groups)`` (at least
-    one, at most all but one) form the validation set.
-    """
-    groups = list(dataset.groups)
-    if len(groups) < 2:
-        raise ValueError(f"a split by group needs ≥ 2 groups, the dataset has {len(groups)}")
-    order = np.random.default_rng(seed).permutation(len(groups))
-    n_val = min(max(round(validation_fraction * len(groups)), 1), len(groups) - 1)
-    val_groups = {groups[i] for i in order[:n_val]}
-    train = [r.name for r in dataset.recordings if r.group not in val_groups]
-    val = [r.name for r in dataset.recordings if r.group in val_groups]
-    return dataset.select(train), dataset.select(val)
+    """Training and validation sets with no group in both (S III-A), without a test set:
+    the groups as :func:`split_groups` chooses them with ``test_fraction`` 0."""
+    train, validation, _ = split_groups(dataset.groups, validation_fraction, 0.0, seed)
+    return tuple(dataset.select(r.name for r in dataset.recordings if r.group in set(part))
+                 for part in (train, validation))
 
 
 @dataclass(frozen=True, eq=False)

@@ -55,17 +55,19 @@ class Supervisor:
             dispatch(self.sessions, self.publisher)
 
     def stalled(self) -> list[str]:
-        """Running jobs whose current stage has been complete for more than ``STALL_S``."""
+        """Running jobs whose current stage has been complete for more than ``STALL_S``,
+        and any whose current stage has no unit at all (a job that reached an empty stage
+        before ``next_stage`` passed over empty stages: nothing would ever reduce it)."""
         before = utcnow() - timedelta(seconds=STALL_S)
         with read_only(self.sessions) as session:
             rows = session.execute(
                 select(Job.id, func.count(JobUnit.id),
                        func.count(JobUnit.id).filter(JobUnit.status == "done"),
                        func.max(JobUnit.finished_at))
-                .join(JobUnit, (JobUnit.job_id == Job.id) & (JobUnit.stage == Job.stage))
+                .outerjoin(JobUnit, (JobUnit.job_id == Job.id) & (JobUnit.stage == Job.stage))
                 .where(Job.status == "running").group_by(Job.id)).all()
         return [job_id for job_id, total, done, last in rows
-                if total == done and last is not None and last < before]
+                if total == done and (total == 0 or (last is not None and last < before))]
 
     def run(self, stop: threading.Event) -> None:
         """Tick every ``relay_interval_s`` (or when woken) until ``stop`` is set."""

@@ -11,7 +11,8 @@ def _ms(value: float | None) -> str:
 
 
 def selected_table(selected: dict) -> Table:
-    """One table: the detector, its validation metrics, stream replay, threshold baseline."""
+    """One table: the detector, its validation and test metrics and stream replays, the
+    threshold baseline."""
     table = Table(title="Selected detector", show_header=False, title_justify="left")
     table.add_column("what", style="bold")
     table.add_column("value")
@@ -22,19 +23,25 @@ def selected_table(selected: dict) -> Table:
     table.add_row("channels", ", ".join(selected["channels"]))
     table.add_row("npre / npost", f"{selected['npre']} / {selected['npost']}")
     table.add_row("parameters", params or "—")
-    w = selected["validation"]["window"]
-    table.add_row(
-        "validation windows",
-        f"fp {w['fp']}  fn {w['fn']}  cost {w['cost']:g}  precision {w['precision']:.3f}  "
-        f"recall {w['recall']:.3f}  F1 {w['f1']:.3f}",
-    )
-    s = selected["validation"]["stream"]
-    table.add_row(
-        "stream replay",
-        f"{s['recordings']} recordings: {s['hits']} hits, {s['false_alarms']} false alarms, "
-        f"{s['misses']} misses; delay median {_ms(s['delay_ms_median'])}, "
-        f"max {_ms(s['delay_ms_max'])}",
-    )
+    if selected.get("seed") is not None:
+        table.add_row("training seed", str(selected["seed"]))
+    parts = [("validation", selected["validation"]), ("test", selected.get("test"))]
+    for part, figures in parts:
+        if not figures:
+            table.add_row(f"{part}", "no test set (too few groups): validation figures only")
+            continue
+        w, s = figures["window"], figures["stream"]
+        table.add_row(
+            f"{part} windows",
+            f"fp {w['fp']}  fn {w['fn']}  cost {w['cost']:g}  precision {w['precision']:.3f}  "
+            f"recall {w['recall']:.3f}  F1 {w['f1']:.3f}",
+        )
+        table.add_row(
+            f"{part} stream replay",
+            f"{s['recordings']} recordings: {s['hits']} hits, {s['false_alarms']} false "
+            f"alarms, {s['misses']} misses; delay median {_ms(s['delay_ms_median'])}, "
+            f"max {_ms(s['delay_ms_max'])}",
+        )
     b = selected.get("threshold_baseline")
     if b:
         table.add_row(

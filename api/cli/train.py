@@ -28,15 +28,30 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--cost-fn", type=float, help="cost of a false negative (S eq. 1)")
     p.add_argument("--offset", choices=("auto", "baseline", "window"),
                    help="offset removal (default: the procedure's)")
+    p.add_argument("--settings", type=_json_object, default={}, metavar="JSON",
+                   help='settings overrides as a JSON object, e.g. \'{"seeds": 2}\'')
+    p.add_argument("--stage-settings", type=_json_object, default={}, metavar="JSON",
+                   help='stage settings overrides, e.g. \'{"refine_points": 1}\'')
     p.add_argument("--out", type=Path, help="write the detector bundle (zip) here")
     p.add_argument("--json", type=Path, help="write the job result (SPEC §5) here")
     p.add_argument("--report", type=Path, help="write the HTML training report here")
     p.set_defaults(handler=run)
 
 
+def _json_object(text: str) -> dict:
+    """A JSON object given on the command line (the same overrides a job submission takes)."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"not JSON: {exc}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError("must be a JSON object")
+    return value
+
+
 def _overrides(args: argparse.Namespace) -> dict:
     chosen = {"cost_fp": args.cost_fp, "cost_fn": args.cost_fn, "offset": args.offset}
-    return {k: v for k, v in chosen.items() if v is not None}
+    return {**args.settings, **{k: v for k, v in chosen.items() if v is not None}}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -53,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         dataset = load_folder(args.directory)
         spec = JobSpec.create(args.event, procedure=args.procedure, profile=args.profile,
-                              seed=args.seed, settings=_overrides(args))
+                              seed=args.seed, settings=_overrides(args),
+                              stages=args.stage_settings)
         data = PreparedData.build(dataset, spec.event, spec.settings, spec.seed)
     except (RecordingError, ValueError) as exc:
         raise UserError(str(exc)) from None
@@ -74,6 +90,8 @@ def run(args: argparse.Namespace) -> int:
                          "total_s": round(sum(stage_seconds.values()), 3),
                          "workers": executor.workers}
     print_selected(result["selected"], Console())
+    for warning in result.get("warnings", ()):
+        console.print(f"[yellow]warning:[/] {warning}", highlight=False)
     console.print(f"{sum(len(r) for r in history.values())} units on {executor.workers} "
                   f"worker(s) in {result['timings']['total_s']:.1f} s")
     if args.json:

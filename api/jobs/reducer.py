@@ -25,7 +25,14 @@ from api.storage import ArtifactStore
 from api.webhooks.service import job_ended
 from core.preparation import PreparedData
 from core.runtime import measure_latency
-from core.search import JobSpec, Stage, assemble, detector_from_record, next_stage
+from core.search import (
+    JobSpec,
+    Stage,
+    assemble,
+    detector_from_record,
+    next_stage,
+    stage_names,
+)
 from core.search.plan import History
 
 LoadPrepared = Callable[[str], PreparedData]
@@ -94,7 +101,8 @@ def advance(sessions: sessionmaker[Session], store: ArtifactStore, load: LoadPre
             return None
         if following is not None:
             add_stage(session, job, following)
-            job.stage_number += 1
+            # an empty stage in between is passed over (core.search.next_stage)
+            job.stage_number = stage_names(spec).index(following.name) + 1
             return following.name
         job.finished_at = utcnow()
         result["timings"] = {"stages_s": stage_seconds(session, job_id),

@@ -22,6 +22,7 @@ h1 { font-size: 1.6em; margin: 0.2em 0 0.1em; }
 h2 { font-size: 1.25em; margin-top: 2em; border-bottom: 1px solid #d5dbe3; }
 h3 { font-size: 1.05em; margin: 1.2em 0 0.4em; }
 p.sub, figcaption, caption, p.note { color: #56606d; }
+p.warning { color: #8a4b00; }
 p.headline { font-size: 1.1em; background: #eef6ee; border-left: 4px solid #3a9a4a;
              padding: 0.5em 0.8em; }
 nav { font-size: 0.92em; margin: 0.8em 0; }

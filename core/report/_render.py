@@ -63,6 +63,8 @@ def render_report(
             sections.append((anchor, title, section(anchor, title, kept)))
 
     add("summary", "Selected detector", [_summary(selected, dataset, result.get("model"))])
+    add("split", "Validation and test", [_split(result.get("split"))])
+    add("warnings", "Warnings", [_warnings(result.get("warnings"))])
     add("job", "Job specification", [spec_tables(spec), _timings(result.get("timings"))])
     add("recordings", "Training recordings (S Figs. 2 and 5)",
         [_aligned(dataset, train_names, label)])
@@ -83,14 +85,41 @@ def render_report(
             add(f"stage-{name}", str(extra.get("title") or name),
                 [_full_table(list(extra.get("rows") or ()))])
     title = f"Transient training report: {label}"
-    header = f"<header><h1>{esc(title)}</h1>{_subtitle(spec, dataset, train_names)}</header>"
+    test_groups = (result.get("split") or {}).get("test") or ()
+    subtitle = _subtitle(spec, dataset, train_names, test_groups)
+    header = f"<header><h1>{esc(title)}</h1>{subtitle}</header>"
     return document(title, header + _headline(selected), sections)
 
 
-def _subtitle(spec: Mapping[str, Any], dataset: Dataset, train_names: Sequence[str]) -> str:
+def _split(split: Any) -> str | None:
+    """The groups of each part, and what each part is for."""
+    if not isinstance(split, Mapping):
+        return None
+    rows = [(part, ", ".join(map(str, split.get(part) or ())) or "none") for part in
+            ("train", "validation", "test")]
+    text = ("Every choice of the search (stages, grid refinement, seeds) was made on the "
+            "validation groups, so the validation figures are those of the winner of a "
+            "contest judged on them: optimistic. The test groups were touched once, by the "
+            "detector that ships: its test figures are what to expect on new recordings "
+            "like these.")
+    if not split.get("test"):
+        text += " This job has no test set (too few groups), so only validation figures exist."
+    return paragraph(text) + key_values(rows, "Groups of each part")
+
+
+def _warnings(warnings: Any) -> str | None:
+    if not warnings:
+        return None
+    return "".join(paragraph(f"⚠ {w}", "warning") for w in warnings)
+
+
+def _subtitle(spec: Mapping[str, Any], dataset: Dataset, train_names: Sequence[str],
+              test_groups: Sequence[str] = ()) -> str:
     n_train = sum(1 for r in dataset if r.name in set(train_names))
+    n_test = sum(1 for r in dataset if r.group in set(test_groups))
     parts = [f"dataset {dataset.name}", f"{len(dataset)} recordings ({n_train} training, "
-             f"{len(dataset) - n_train} validation)", f"{len(dataset.groups)} groups",
+             f"{len(dataset) - n_train - n_test} validation, {n_test} test)",
+             f"{len(dataset.groups)} groups",
              f"channels {', '.join(dataset.channels)}", f"{dataset.sample_rate_hz:g} Hz"]
     if spec.get("procedure"):
         parts.append(f"procedure {spec['procedure']}, profile {fmt(spec.get('profile'))}")
@@ -104,10 +133,13 @@ def _headline(selected: Mapping[str, Any] | None) -> str:
     stream = (selected.get("validation") or {}).get("stream") or {}
     text = f"Selected: {kind_name(selected.get('kind'))} on {fmt(selected.get('channels'))}"
     text += f", npre = {fmt(selected.get('npre'))}, npost = {fmt(selected.get('npost'))}."
-    if stream:
-        events = (stream.get("hits") or 0) + (stream.get("misses") or 0)
-        text += (f" Stream replay: {fmt(stream.get('hits'))} of {events} events detected, "
-                 f"{fmt(stream.get('false_alarms'))} false alarms.")
+    test = (selected.get("test") or {}).get("stream") or {}
+    for part, figures in (("validation", stream), ("test", test)):
+        if figures:
+            events = (figures.get("hits") or 0) + (figures.get("misses") or 0)
+            text += (f" Stream replay on the {part} groups: {fmt(figures.get('hits'))} of "
+                     f"{events} events detected, {fmt(figures.get('false_alarms'))} false "
+                     f"alarms.")
     base = selected.get("threshold_baseline") or {}
     saved = base.get("saved_ms_median")
     if isinstance(saved, int | float):

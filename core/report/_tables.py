@@ -170,6 +170,20 @@ def spec_tables(spec: Mapping[str, Any]) -> str | None:
     return f'<div class="cards">{"".join(f"<div>{p}</div>" for p in parts)}</div>'
 
 
+def validation_and_test(selected: Mapping[str, Any], what: str, caption: str) -> str | None:
+    """One table of the selected detector's ``what`` figures (window or stream) on the
+    validation groups beside the test groups (a dash where there is no test set)."""
+    validation = (selected.get("validation") or {}).get(what)
+    test = (selected.get("test") or {}).get(what) if selected.get("test") else None
+    if not validation:
+        return None
+    rows = [(label, value, (test or {}).get(key, "–"))
+            for (label, value), key in zip(_labelled(validation), validation, strict=True)]
+    note = ("the test groups were used by no selection" if test
+            else "no test set: the figures are validation figures only")
+    return table(["", "validation", "test"], rows, caption=f"{caption} ({note})")
+
+
 def selected_tables(selected: Mapping[str, Any], window_ms: float | None,
                     model: Mapping[str, Any] | None = None) -> str:
     """SPEC §5 ``selected``: the detector, its validation metrics and the baseline; the
@@ -183,13 +197,13 @@ def selected_tables(selected: Mapping[str, Any], window_ms: float | None,
                 ("parameters", selected.get("params") or {})]
     if model:
         detector += [("model", model.get("name")), ("version", model.get("version"))]
-    validation = selected.get("validation") or {}
+    if selected.get("seed") is not None:
+        detector.append(("training seed", selected["seed"]))
     parts = [key_values(detector, "Selected detector")]
-    if validation.get("window"):
-        parts.append(key_values(_labelled(validation["window"]), "Validation windows"))
-    if validation.get("stream"):
-        parts.append(key_values(_labelled(validation["stream"]),
-                                "Stream replay (validation recordings)"))
+    for what, caption in (("window", "Windows"), ("stream", "Stream replay")):
+        side = validation_and_test(selected, what, caption)
+        if side:
+            parts.append(side)
     if selected.get("threshold_baseline"):
         parts.append(key_values(_labelled(selected["threshold_baseline"]),
                                 "Threshold baseline (S IV)"))

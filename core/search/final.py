@@ -1,9 +1,13 @@
 """Selection of the detector (SPEC §3 step 5) and the final unit that trains and evaluates it.
 
-The final unit trains the selected configuration once more on all training recordings
-(seeded by the job seed), wraps it in the runtime detector and evaluates it: window
-metrics, stream replay and the threshold baseline. Its record carries the detector's
-parameters, so the bundle can be built from the record alone.
+The final unit retrains the selected configuration on the training recordings with the
+seed of one of the repetitions that scored it — the one whose validation cost is the
+median of the configuration's seeds — so the detector that ships is one whose validation
+figures were measured during the search, reproduced identically; it wraps it in the
+runtime detector and evaluates it: window metrics, stream replay and the threshold
+baseline on validation, and window metrics and stream replay on the test groups (their
+only use). Its record carries the detector's parameters, so the bundle can be built from
+the record alone.
 """
 
 from __future__ import annotations
@@ -18,6 +22,8 @@ from ..fitting import FitResult
 from ..preparation import PreparedData
 from ..runtime import Detector
 from .grids import best
+from .spec import JobSpec
+from .units import evaluation_seeds, evaluation_task, median_seed
 
 # "the smaller model" (SPEC §3 step 5) between kinds, after fewer channels and samples
 KIND_SIZE = {"ls": 0, "primal_svm": 1, "boost": 2, "dual_svm": 3, "rnn": 4}
@@ -42,8 +48,14 @@ def select(candidates: list[dict[str, Any]]) -> dict[str, Any]:
     )
 
 
-def final_unit_task(candidate: dict[str, Any], channel_names: tuple[str, ...]) -> dict:
-    """The final unit's task: the selected configuration by channel names."""
+def final_unit_task(spec: JobSpec, candidate: dict[str, Any],
+                    channel_names: tuple[str, ...]) -> dict:
+    """The final unit's task: the selected configuration by channel names, and the seed
+    of its median-cost repetition (``seed_index`` among the job's seeds, its ``seed`` and
+    the validation ``seed_cost`` it scored)."""
+    task = evaluation_task(candidate["kind"], candidate["channels"], candidate["npre"],
+                           candidate["npost"], candidate["params"])
+    index = median_seed(candidate["costs"])
     return {
         "kind": candidate["kind"],
         "initial": candidate["initial"],
@@ -51,6 +63,9 @@ def final_unit_task(candidate: dict[str, Any], channel_names: tuple[str, ...]) -
         "npre": candidate["npre"],
         "npost": candidate["npost"],
         "params": candidate["params"],
+        "seed_index": index,
+        "seed": evaluation_seeds(spec, task)[index],
+        "seed_cost": candidate["costs"][index],
     }
 
 
@@ -84,8 +99,10 @@ def config_of(task: dict[str, Any]) -> DetectorConfig:
                           dict(task["params"]))
 
 
-def run_final(data: PreparedData, task: dict[str, Any], seed: int) -> dict[str, Any]:
-    """Train the selected staged-search configuration with mining and evaluate it."""
+def run_final(data: PreparedData, task: dict[str, Any]) -> dict[str, Any]:
+    """Retrain the selected staged-search configuration with mining, with the seed of its
+    median repetition, and evaluate it."""
     from ..fitting import fit_prepared
 
-    return final_record(fit_prepared(data, config_of(task), seed=seed), task["initial"])
+    result = fit_prepared(data, config_of(task), seed=data.seed, training_seed=task["seed"])
+    return final_record(result, task["initial"])

@@ -14,7 +14,7 @@ from typing import Any
 from threadpoolctl import ThreadpoolController
 
 from ..preparation import PreparedData
-from . import rnn, staged
+from . import caveats, rnn, staged
 from .final import final_unit_task, run_final, select
 from .spec import JobSpec
 from .units import Stage, Unit, run_evaluation
@@ -41,7 +41,7 @@ def _staged_units(name: str, spec: JobSpec, data: PreparedData, history: History
         return staged.svm_refine_units(spec, staged.chosen_npre(spec, data, history),
                                        history["svm_coarse"])
     chosen = select(staged_candidates(spec, data, history))
-    return (Unit("final", "final", final_unit_task(chosen, data.channels)),)
+    return (Unit("final", "final", final_unit_task(spec, chosen, data.channels)),)
 
 
 def _rnn_units(name: str, spec: JobSpec, history: History):
@@ -59,17 +59,32 @@ def build_stage(name: str, spec: JobSpec, data: PreparedData, history: History) 
 
 
 def first_stage(spec: JobSpec, data: PreparedData) -> Stage:
-    return build_stage(stage_names(spec)[0], spec, data, {})
+    """The job's first stage with units (every procedure's first stage has some)."""
+    stage = next_stage(spec, data, {})
+    if stage is None:
+        raise RuntimeError("the plan has no stage with units")
+    return stage
 
 
 def next_stage(spec: JobSpec, data: PreparedData, history: History) -> Stage | None:
-    """The stage after the last one in ``history``, or None when the job is complete."""
+    """The stage with units after the last one in ``history``, or None when the job is
+    complete.
+
+    A stage can come out empty (e.g. ``svm_refine`` when the refined grids hold only the
+    coarse points already evaluated, with ``refine_points = dual_refine_points = 1``): it
+    is complete as soon as it is built, so it is passed over here, and no executor ever
+    waits for a record of it.
+    """
     names = stage_names(spec)
     done = [n for n in names if n in history]
     position = names.index(done[-1]) + 1 if done else 0
-    if position >= len(names):
-        return None
-    return build_stage(names[position], spec, data, history)
+    seen = dict(history)
+    for name in names[position:]:
+        stage = build_stage(name, spec, data, seen)
+        if stage.units:
+            return stage
+        seen[name] = {}
+    return None
 
 
 _threads = ThreadpoolController()
@@ -89,7 +104,7 @@ def _run_unit(spec: JobSpec, data: PreparedData, unit: Unit) -> dict[str, Any]:
     if unit.stage == "final":
         if spec.procedure == "rnn":
             return rnn.run_rnn_final(spec, data, unit.task)
-        return run_final(data, unit.task, spec.seed)
+        return run_final(data, unit.task)
     if unit.stage in ("rnn_grow", "rnn_lower"):
         return rnn.run_rnn_unit(spec, data, unit.task)
     return run_evaluation(spec, data, unit.task)
@@ -120,20 +135,21 @@ def run_plan(
 # -- the job result ----------------------------------------------------------------------
 def staged_candidates(spec: JobSpec, data: PreparedData, history: History) -> list[dict]:
     """Every detector the staged search can select: each initial training's own classifier
-    (LS, AdaBoost) at its chosen geometry, and the best primal and dual SVM of each."""
+    (LS, AdaBoost) at its chosen geometry, and the best primal and dual SVM of each, with
+    the per-seed validation costs whose mean is its ``cost``."""
     out = []
     for c in staged.chosen_npre(spec, data, history):
         if c.initial in ("ls", "boost"):
             costs = staged.config_costs(history["npre"], c.initial, c.channels, c.npre, c.npost)
             out.append({"kind": c.initial, "initial": c.initial, "channels": c.channels,
                         "npre": c.npre, "npost": c.npost, "params": {},
-                        "cost": sum(costs) / len(costs)})
+                        "cost": sum(costs) / len(costs), "costs": costs})
     for row in staged.svm_results(spec, data, history):
         if row["best"]:
             c = row["candidate"]
             out.append({"kind": row["kind"], "initial": c.initial, "channels": c.channels,
                         "npre": c.npre, "npost": c.npost, "params": row["params"],
-                        "cost": row["cost"]})
+                        "cost": row["cost"], "costs": row["costs"]})
     return out
 
 
@@ -198,8 +214,30 @@ def staged_tables(spec: JobSpec, data: PreparedData, history: History) -> list[d
     ]
 
 
+def planned_stages(spec: JobSpec, data: PreparedData, history: History) -> list[Stage]:
+    """The stages the records in ``history`` answer, rebuilt (a pure function of them)."""
+    stages, seen = [], {}
+    for name in stage_names(spec):
+        if name == "final":
+            break
+        stages.append(build_stage(name, spec, data, seen))
+        seen[name] = history.get(name, {})
+    return stages
+
+
+def job_warnings(spec: JobSpec, data: PreparedData, history: History) -> list[str]:
+    """SPEC §3 ``warnings``: what silently weakened this search (:mod:`.caveats`)."""
+    return [
+        *caveats.split_warnings(data),
+        *caveats.edge_events(spec, data),
+        *caveats.zero_positive_stages(data, planned_stages(spec, data, history)),
+        *(caveats.rnn_ratios(spec, history) if spec.procedure == "rnn" else []),
+    ]
+
+
 def assemble(spec: JobSpec, data: PreparedData, history: History) -> dict[str, Any]:
-    """The job result of SPEC §5: ``stages`` tables and ``selected``."""
+    """The job result of SPEC §5: ``stages`` tables, ``split``, ``warnings`` and
+    ``selected`` (with its validation and test figures)."""
     final = history["final"]["final"]
     tables = (staged_tables(spec, data, history) if spec.procedure == "staged"
               else rnn.tables(spec, history))
@@ -207,7 +245,10 @@ def assemble(spec: JobSpec, data: PreparedData, history: History) -> dict[str, A
         "spec": spec.to_dict(),
         "data": {"digest": data.digest, "dataset": data.dataset.name,
                  "train": [r.name for r in data.train],
-                 "validation": [r.name for r in data.validation]},
+                 "validation": [r.name for r in data.validation],
+                 "test": [r.name for r in data.part("test")]},
+        "split": data.split(),
         "stages": tables,
+        "warnings": job_warnings(spec, data, history),
         "selected": final["selected"],
     }

@@ -24,7 +24,7 @@ from ..windows import WindowSet, anchor_labels, window_length
 from .final import final_record
 from .grids import best
 from .spec import JobSpec
-from .units import Unit
+from .units import Unit, median_seed
 
 STAGES = ("rnn_grow", "rnn_lower", "final")
 History = dict[str, dict[str, dict[str, Any]]]
@@ -57,8 +57,10 @@ def sampled_windows(
             # every non-overlapping window before the event, back to the previous event
             # (every window at all when ratio is None: the evaluation set) …
             step = length if ratio is not None else 1
+            # (never one within the label tolerance of the event: it would be dropped
+            # below, and with ratio 1 and a short window the event would get no negative)
             back = [a for a in range(int(e) - step, int(anchors[0]) - 1, -step)
-                    if a - npre > previous + npost]
+                    if a - npre > previous + npost and a < e - tolerance]
             # … of which `ratio`, spread evenly over that stretch (K: "from a couple of
             # seconds before the transient until the positive data point")
             if ratio is not None and len(back) > ratio:
@@ -85,6 +87,11 @@ def _unit(stage: str, task: dict) -> Unit:
     return Unit(stage, f"rnn|pre{task['npre']}|post{task['npost']}|r{task['ratio']}", task)
 
 
+def _seeds(spec: JobSpec, task: dict) -> list[int]:
+    return derive_seeds(spec.seed, spec.settings.seeds, "rnn", task["npre"], task["npost"],
+                        task["ratio"])
+
+
 def _fits(spec: JobSpec, data: PreparedData, task: dict):
     """One RNN per seed of the job (K trains once; seeds make F1 = 1 a firmer criterion),
     each with its validation counts. Seeds derive from the job seed and the task."""
@@ -93,8 +100,7 @@ def _fits(spec: JobSpec, data: PreparedData, task: dict):
                             task["ratio"], settings.label_tolerance)
     validation = sampled_windows(data.prepared("validation"), channels, task["npre"],
                                  task["npost"], None, settings.label_tolerance)
-    for seed in derive_seeds(spec.seed, settings.seeds, "rnn", task["npre"], task["npost"],
-                             task["ratio"]):
+    for seed in _seeds(spec, task):
         model = ElmanRNN(n_channels=len(channels), cost_fp=settings.cost_fp,
                          cost_fn=settings.cost_fn, random_state=seed).fit(train.X, train.y)
         yield model, train, count_errors(validation.y, model.decision_function(validation.X))
@@ -110,10 +116,17 @@ def run_rnn_unit(spec: JobSpec, data: PreparedData, task: dict) -> dict[str, Any
     """Train on the training recordings' sampled windows and score every validation window
     before each event (TP, TN, FP, FN, precision, recall, F1 — K Table I), counts summed
     over the job's seeds: F1 = 1 means every seed classified every window right."""
-    totals = np.zeros(4, dtype=np.int64)
-    for _, _, counts in _fits(spec, data, task):
-        totals += counts
-    return _metrics(*(int(v) for v in totals), data.settings)
+    fits = [(train, counts) for _, train, counts in _fits(spec, data, task)]
+    totals = np.sum([counts for _, counts in fits], axis=0, dtype=np.int64)
+    return {**_metrics(*(int(v) for v in totals), data.settings),
+            "effective_ratio": effective_ratio(fits[0][0])}
+
+
+def effective_ratio(train: WindowSet) -> float | None:
+    """Negatives per positive in the training windows: ``ratio`` unless the stretches
+    before the events are too short to hold that many non-overlapping windows."""
+    n_pos = int(np.count_nonzero(train.y > 0))
+    return round((train.y.size - n_pos) / n_pos, 3) if n_pos else None
 
 
 def grow_units(spec: JobSpec) -> tuple[Unit, ...]:
@@ -153,17 +166,20 @@ def final_unit(spec: JobSpec, history: History) -> Unit:
 
 
 def run_rnn_final(spec: JobSpec, data: PreparedData, task: dict) -> dict[str, Any]:
-    """Train with ``final_ratio`` (one model per seed, the best validation F1 kept — the
-    first seed on ties) and evaluate it like every selected detector (SPEC §3)."""
+    """Train with ``final_ratio`` (one model per seed) and ship the model whose validation
+    cost is the median of the seeds' (not the luckiest seed: its figures would flatter
+    it), evaluated like every selected detector (SPEC §3)."""
     fits = list(_fits(spec, data, task))
-    scored = [(_metrics(*counts, data.settings)["f1"], -k) for k, (_, _, counts) in
-              enumerate(fits)]
-    model, train, counts = fits[-max(scored)[1]]
+    rows = [_metrics(*counts, data.settings) for _, _, counts in fits]
+    index = median_seed([row["cost"] for row in rows])
+    model, train, _ = fits[index]
     config = DetectorConfig("rnn", data.channels, task["npre"], task["npost"])
     _, validation_windows = data.windows(_all_channels(data), task["npre"], task["npost"])
     result = evaluate_model(data, config, model, MiningTrace(1, train.n_windows),
                             validation_windows)
-    k_row = _metrics(*counts, data.settings)
+    result.seed = _seeds(spec, task)[index]
+    k_row = {**rows[index], "effective_ratio": effective_ratio(train), "seed_index": index,
+             "seed_costs": [r["cost"] for r in rows]}
     return final_record(result, None, {"rnn_final": {**task, **k_row}})
 
 

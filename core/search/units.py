@@ -77,6 +77,20 @@ def unique_units(units: list[Unit]) -> tuple[Unit, ...]:
     return tuple(sorted({u.key: u for u in units}.values(), key=lambda u: u.key))
 
 
+def evaluation_seeds(spec: JobSpec, task: dict[str, Any]) -> list[int]:
+    """The seeds of one configuration's repetitions (S III-C), from the job seed and the
+    task's content: the final unit retrains with one of them."""
+    return derive_seeds(spec.seed, spec.settings.seeds, json.dumps(task, sort_keys=True))
+
+
+def median_seed(costs: list[float]) -> int:
+    """The index of the seed whose cost is the median of ``costs`` (the lower median for
+    an even count; equal costs in seed order): a representative repetition, neither the
+    luckiest nor the unluckiest."""
+    order = sorted(range(len(costs)), key=lambda k: (costs[k], k))
+    return order[(len(costs) - 1) // 2]
+
+
 def run_evaluation(spec: JobSpec, data: PreparedData, task: dict[str, Any]) -> dict[str, Any]:
     """Validation cost J (S eq. 1) of one configuration for each of the job's seeds, each
     trained with hard-negative mining (S III-C); the configuration's score is their mean."""
@@ -86,7 +100,7 @@ def run_evaluation(spec: JobSpec, data: PreparedData, task: dict[str, Any]) -> d
     estimator = make_classifier(
         task["kind"], cost_fp=settings.cost_fp, cost_fn=settings.cost_fn, **task["params"]
     )
-    seeds = derive_seeds(spec.seed, settings.seeds, json.dumps(task, sort_keys=True))
+    seeds = evaluation_seeds(spec, task)
     costs = seed_costs(
         estimator,
         train,

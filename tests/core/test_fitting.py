@@ -20,8 +20,11 @@ def test_a_linear_detector_beats_the_threshold_baseline_on_simulated_snaps(snap)
     assert result.settings.offset == "baseline" and result.settings.replay == "first"
     selected = result.selected()
     stream = selected["validation"]["stream"]
-    assert stream["recordings"] == len(result.validation_names) == 16
-    assert stream["hits"] >= 14 and stream["false_alarms"] <= 2
+    # 8 groups: 2 held out for test, 3 of the other 6 validate
+    assert stream["recordings"] == len(result.validation_names) == 12
+    assert stream["hits"] >= 10 and stream["false_alarms"] <= 2
+    test = selected["test"]["stream"]
+    assert test["recordings"] == 8 and test["hits"] >= 6 and test["false_alarms"] <= 2
     assert stream["delay_ms_max"] <= (3 + 2 + 25) * 4.0  # within the hit interval
     baseline = selected["threshold_baseline"]
     assert baseline["saved_ms_median"] > 0  # the learned detector fires earlier
