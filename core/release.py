@@ -1,5 +1,6 @@
 """The manifest fields of a released detector beyond the runtime's own (SPEC §4): model
-name and version, validation metrics, how to replay it, measured latency, provenance."""
+name and version, validation and test metrics and the split, how to replay it, measured
+latency, provenance."""
 
 from __future__ import annotations
 
@@ -26,6 +27,8 @@ def release_manifest(result: dict[str, Any], data: PreparedData, *, created_at: 
     settings, selected = data.settings, result["selected"]
     manifest = {
         "validation": selected["validation"],
+        "test": selected.get("test"),
+        "split": result.get("split"),
         "threshold_baseline": selected["threshold_baseline"],
         "replay": {"label": data.label, "mode": settings.replay,
                    "tolerance": settings.label_tolerance, "max_delay": settings.max_delay,

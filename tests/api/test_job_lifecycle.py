@@ -388,3 +388,15 @@ def test_the_outbox_lists_pending_units_of_running_jobs_until_dispatched(env_one
     claim = env.claim(unit_id=ids[0])  # a claimed unit is no longer stale
     assert claim is not None
     assert ids[0] not in {u.id for u in env.tx(lambda s: lifecycle.stale_dispatched(s, 0.05))}
+
+
+def test_the_supervisor_finds_a_job_stuck_on_a_stage_without_units(env):
+    """A job that reached a stage with no unit (before empty stages were passed over) has
+    nothing that would ever reduce it: the supervisor lists it at once."""
+    from tests.api.test_jobs import supervisor
+
+    stuck, moving = env.job(), env.job()
+    env.tx(lambda s: s.execute(update(Job).where(Job.id == stuck).values(stage="svm_refine")))
+    with supervisor(env.app.state.settings) as sup:
+        stalled = sup.stalled()
+    assert stuck in stalled and moving not in stalled  # its units are pending
