@@ -107,14 +107,16 @@ def k_table_one(steps: Sequence[tuple[str, Row]]) -> str | None:
     for name, r in steps:
         rows.append((name, r.get("npre"), r.get("npost"), r.get("tp"), r.get("tn"), r.get("fp"),
                      r.get("fn"), r.get("precision"), r.get("recall"), r.get("f1"),
-                     r.get("ratio")))
+                     r.get("ratio"), r.get("effective_ratio")))
         chosen = (r.get("npre"), r.get("npost")) in final
         classes.append("final" if name == "final" else "chosen" if chosen else None)
     headers = ("stage", "npre", "npost", "TP", "TN", "FP", "FN", "P", "R", "F1",
-               "negatives ratio")
+               "negatives ratio", "effective ratio")
     return table(headers, rows, row_classes=classes, caption=(
         "K Table I: RNN performance on the validation recordings for each window tried; "
-        "the chosen window is highlighted in blue, the final model (more negatives) in red."))
+        "the chosen window is highlighted in blue, the final model (more negatives) in red; "
+        "the effective ratio is what the data supplied (less than asked when the stretches "
+        "before the events are short)."))
 
 
 def selection_table(rows: Sequence[Row]) -> str | None:
