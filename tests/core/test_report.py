@@ -305,7 +305,8 @@ def test_an_rnn_report_renders_k_table_one_and_no_channel_stage(fitted):
     assert "K Table I" in page_html
     k_rows = _table(page, "K Table I")
     assert len(k_rows) == len(K_TABLE_ONE)
-    assert k_rows[-1] == ["final", "5", "3", "25", "2500", "0", "0", "1", "1", "1", "100"]
+    # the effective ratio: a dash for a result from before it was recorded
+    assert k_rows[-1] == ["final", "5", "3", "25", "2500", "0", "0", "1", "1", "1", "100", "–"]
     assert len(page.images) >= 3  # aligned, RNN metrics, replay
 
 
