@@ -189,3 +189,17 @@ def test_a_part_with_one_group_and_a_missing_test_set_are_warned(tiny_snap):
         f"on that group alone",
         f"the test part holds a single group ({split['test'][0]}): its figures rest on "
         f"that group alone"]
+
+
+def test_the_report_shows_validation_beside_test_the_split_and_the_warnings(staged):
+    from core.report import job_report
+
+    _, data, result, history = staged
+    result = {**result, "warnings": ["3 of 12 events <near> the edge"]}
+    page = job_report(result, history["final"]["final"], data)
+    assert "<h2" in page and "Validation and test" in page
+    assert "<th>validation</th><th>test</th>" in page
+    assert "the test groups were used by no selection" in page
+    for group in result["split"]["test"]:
+        assert group in page
+    assert "3 of 12 events &lt;near&gt; the edge" in page  # escaped
