@@ -25,6 +25,27 @@ def test_save_and_load_give_the_same_windows_and_digest(snap, tmp_path):
         np.testing.assert_array_equal(a.y, b.y)
 
 
+def test_the_test_groups_save_and_load_and_older_saves_still_load(snap, tmp_path):
+    import hashlib
+    import json
+
+    data = PreparedData.build(snap, "snap", Settings(), seed=1)  # 4 groups: 1 for test
+    assert len(data.split()["test"]) == 1
+    data.save(tmp_path / "new")
+    loaded = PreparedData.load(tmp_path / "new")
+    assert loaded.split() == data.split() and loaded.digest == data.digest
+    # saved before test sets existed: no "test" list, settings without test_fraction
+    old = PreparedData.build(snap, "snap", Settings(test_fraction=0.0), seed=1)
+    meta = old.meta()
+    del meta["settings"]["test_fraction"], meta["digest"]
+    digest = hashlib.sha256(json.dumps(meta, sort_keys=True).encode())
+    for rec in old.dataset:
+        digest.update(rec.data.tobytes())
+    legacy = PreparedData.from_parts({**meta, "digest": digest.hexdigest()}, old.samples())
+    assert legacy.test is None and legacy.split() == old.split()
+    assert [r.name for r in legacy.validation] == [r.name for r in old.validation]
+
+
 def test_the_digest_changes_with_data_settings_and_seed(snap):
     base = PreparedData.build(snap, "snap", Settings(), seed=1).digest
     assert PreparedData.build(snap, "snap", Settings(), seed=1).digest == base
