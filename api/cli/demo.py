@@ -154,12 +154,22 @@ def _print_outcome(result: dict, model: dict, bundle: Path, report: Path, held_o
 
 def _print_validation(selected: dict, console: Console) -> None:
     s, b = selected["validation"]["stream"], selected.get("threshold_baseline") or {}
-    if s["delay_ms_median"] is None or b.get("delay_ms_median") is None:
+    if s["delay_ms_median"] is None:
         return
-    console.print(f"[bold]6.[/] on the job's {s['recordings']} validation recordings the "
-                  f"detector fired {s['delay_ms_median']:.0f} ms after the event (median), "
-                  f"the threshold baseline {b['delay_ms_median']:.0f} ms: "
-                  f"{b['saved_ms_median']:.0f} ms earlier")
+    events = s["hits"] + s["misses"]
+    text = (f"[bold]6.[/] on the job's {s['recordings']} validation recordings the detector "
+            f"caught {s['hits']} of {events} events with {s['false_alarms']} false alarms, "
+            f"{s['delay_ms_median']:.0f} ms after the event (median)")
+    if b.get("delay_ms_median") is not None:
+        text += (f"; the threshold baseline caught {b['hits']} with {b['false_alarms']} "
+                 f"false alarms, {b['delay_ms_median']:.0f} ms after: "
+                 f"{b['saved_ms_median']:.0f} ms earlier")
+    console.print(text)
+    test = (selected.get("test") or {}).get("stream")
+    if test:
+        console.print(f"   on its {test['recordings']} test recordings (groups no choice of the "
+                      f"search saw): {test['hits']} of {test['hits'] + test['misses']} events, "
+                      f"{test['false_alarms']} false alarms")
 
 
 def _print_held_out(found: dict, recording, console: Console) -> None:

@@ -30,8 +30,18 @@ def test_the_demo_runs_the_whole_flow_and_detects_the_held_out_event(tmp_path):
     assert 0 <= int(fired.group(2)) <= 100  # within the hit interval, not a false alarm
     # the threshold baseline on the held-out part: a delay, or honestly a miss
     assert re.search(r"the threshold baseline \(\w+\) (fired -?\d+ ms|missed)", out), out
-    saved = re.search(r"6\. on the job's 30 validation recordings .* (-?\d+) ms earlier", out)
-    assert saved and int(saved.group(1)) > 0, out
+    flat = " ".join(out.split())  # rich wraps long lines
+    # the learned detector beats the threshold baseline: it catches more events with fewer
+    # false alarms, or as many and earlier (12 groups: 3 test, 4 validation, 5 training)
+    six = re.search(r"6\. on the job's 20 validation recordings the detector caught (\d+) of "
+                    r"(\d+) events with (\d+) false alarms, .* the threshold baseline caught "
+                    r"(\d+) with (\d+) false alarms, .*: (-?\d+) ms earlier", flat)
+    assert six, out
+    hits, events, alarms, base_hits, base_alarms, saved = map(int, six.groups())
+    assert hits == events and alarms == 0
+    assert base_hits < hits or base_alarms > alarms or saved > 0, out
+    assert re.search(r"on its 15 test recordings \(groups no choice of the search saw\): "
+                     r"\d+ of 15 events", flat), out
     bundle = data / "out" / "snap-demo-v1.zip"
     _, manifest = read_bundle(bundle)
     assert manifest["model"] == {"name": "snap-demo", "version": 1}
