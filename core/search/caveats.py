@@ -79,11 +79,11 @@ def rnn_ratios(spec: JobSpec, history: dict[str, dict[str, dict[str, Any]]]) -> 
             continue
         if stage == "final":
             out.append(f"final RNN: ratio {requested} requested, the training data supplied "
-                       f"{short[0]:.3g} negatives per positive")
+                       f"{short[0]:.2f} negatives per positive")
         else:
             out.append(f"stage {stage}: ratio {requested} requested, the training data "
                        f"supplied fewer negatives in {len(short)} of {len(records)} units "
-                       f"(effective ratio {min(short):.3g}–{max(short):.3g})")
+                       f"(effective ratio {min(short):.2f}–{max(short):.2f})")
     return out
 
 

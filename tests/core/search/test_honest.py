@@ -117,12 +117,12 @@ def test_the_rnn_ships_its_median_seed_and_reports_the_ratio_the_data_gave(tiny_
     assert final["effective_ratio"] < 500
     warnings = result["warnings"]
     assert (f"stage rnn_grow: ratio 400 requested, the training data supplied fewer negatives "
-            f"in 3 of 3 units (effective ratio {min(r['effective_ratio'] for r in grow):.3g}–"
-            f"{max(r['effective_ratio'] for r in grow):.3g})") in warnings
+            f"in 3 of 3 units (effective ratio {min(r['effective_ratio'] for r in grow):.2f}–"
+            f"{max(r['effective_ratio'] for r in grow):.2f})") in warnings
     assert any(w.startswith("stage rnn_lower: ratio 400 requested") and
                f"in {len(lower)} of {len(lower)} units" in w for w in warnings)
     assert (f"final RNN: ratio 500 requested, the training data supplied "
-            f"{final['effective_ratio']:.3g} negatives per positive") in warnings
+            f"{final['effective_ratio']:.2f} negatives per positive") in warnings
 
 
 def test_events_at_a_recordings_edge_and_stages_without_positives_are_warned(tiny_snap):
