@@ -107,14 +107,16 @@ def k_table_one(steps: Sequence[tuple[str, Row]]) -> str | None:
     for name, r in steps:
         rows.append((name, r.get("npre"), r.get("npost"), r.get("tp"), r.get("tn"), r.get("fp"),
                      r.get("fn"), r.get("precision"), r.get("recall"), r.get("f1"),
-                     r.get("ratio")))
+                     r.get("ratio"), r.get("effective_ratio")))
         chosen = (r.get("npre"), r.get("npost")) in final
         classes.append("final" if name == "final" else "chosen" if chosen else None)
     headers = ("stage", "npre", "npost", "TP", "TN", "FP", "FN", "P", "R", "F1",
-               "negatives ratio")
+               "negatives ratio", "effective ratio")
     return table(headers, rows, row_classes=classes, caption=(
         "K Table I: RNN performance on the validation recordings for each window tried; "
-        "the chosen window is highlighted in blue, the final model (more negatives) in red."))
+        "the chosen window is highlighted in blue, the final model (more negatives) in red; "
+        "the effective ratio is what the data supplied (less than asked when the stretches "
+        "before the events are short)."))
 
 
 def selection_table(rows: Sequence[Row]) -> str | None:
@@ -170,6 +172,20 @@ def spec_tables(spec: Mapping[str, Any]) -> str | None:
     return f'<div class="cards">{"".join(f"<div>{p}</div>" for p in parts)}</div>'
 
 
+def validation_and_test(selected: Mapping[str, Any], what: str, caption: str) -> str | None:
+    """One table of the selected detector's ``what`` figures (window or stream) on the
+    validation groups beside the test groups (a dash where there is no test set)."""
+    validation = (selected.get("validation") or {}).get(what)
+    test = (selected.get("test") or {}).get(what) if selected.get("test") else None
+    if not validation:
+        return None
+    rows = [(label, value, (test or {}).get(key, "–"))
+            for (label, value), key in zip(_labelled(validation), validation, strict=True)]
+    note = ("the test groups were used by no selection" if test
+            else "no test set: the figures are validation figures only")
+    return table(["", "validation", "test"], rows, caption=f"{caption} ({note})")
+
+
 def selected_tables(selected: Mapping[str, Any], window_ms: float | None,
                     model: Mapping[str, Any] | None = None) -> str:
     """SPEC §5 ``selected``: the detector, its validation metrics and the baseline; the
@@ -183,13 +199,13 @@ def selected_tables(selected: Mapping[str, Any], window_ms: float | None,
                 ("parameters", selected.get("params") or {})]
     if model:
         detector += [("model", model.get("name")), ("version", model.get("version"))]
-    validation = selected.get("validation") or {}
+    if selected.get("seed") is not None:
+        detector.append(("training seed", selected["seed"]))
     parts = [key_values(detector, "Selected detector")]
-    if validation.get("window"):
-        parts.append(key_values(_labelled(validation["window"]), "Validation windows"))
-    if validation.get("stream"):
-        parts.append(key_values(_labelled(validation["stream"]),
-                                "Stream replay (validation recordings)"))
+    for what, caption in (("window", "Windows"), ("stream", "Stream replay")):
+        side = validation_and_test(selected, what, caption)
+        if side:
+            parts.append(side)
     if selected.get("threshold_baseline"):
         parts.append(key_values(_labelled(selected["threshold_baseline"]),
                                 "Threshold baseline (S IV)"))

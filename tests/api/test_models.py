@@ -132,6 +132,51 @@ def test_detect_on_the_server_equals_the_bundle_alone(registered):
     assert bad.status_code == 422 and counts(app) == before
 
 
+def test_a_recording_of_the_models_channels_alone_is_enough(registered, tmp_path):
+    """POST …/detect and `transient detect` take a CSV holding only the channels the model
+    reads (in any order), and report what they report on the full recording."""
+    import subprocess
+
+    import numpy as np
+
+    from tests.api.helpers import TRANSIENT
+
+    app, client, a, _, _, folder = registered
+    entry = json.loads((folder / "labels.json").read_text())[0]
+    bundle = client.get("/v1/models/snap/versions/1/bundle", headers=a).content
+    detector, _ = read_bundle(bundle)
+    full = load_recording(folder / entry["file"], file=entry["file"], group="g", events=[],
+                          sample_rate_hz=detector.sample_rate_hz)
+    own = list(reversed(detector.channels))
+    assert len(own) < len(full.channels)  # the dataset has channels the model ignores
+    columns = np.column_stack([full.data[:, full.channels.index(c)] for c in own])
+    narrow = tmp_path / "narrow.csv"
+    np.savetxt(narrow, columns, delimiter=",", header=",".join(own), comments="", fmt="%.17g")
+    events = {"events": json.dumps(entry["events"])}
+    before = counts(app)
+    expected = client.post("/v1/models/snap/versions/1/detect", headers=a, data=events, files={
+        "file": (entry["file"], (folder / entry["file"]).read_bytes(), "text/csv")}).json()
+    answer = client.post("/v1/models/snap/versions/1/detect", headers=a, data=events, files={
+        "file": ("narrow.csv", narrow.read_bytes(), "text/csv")})
+    assert answer.status_code == 200, answer.text
+    found = answer.json()
+    assert found["detections"] == expected["detections"] and found["detections"]
+    assert found["stream"] == expected["stream"] and counts(app) == before
+    (tmp_path / "snap.zip").write_bytes(bundle)
+    done = subprocess.run([TRANSIENT, "detect", str(tmp_path / "snap.zip"), str(narrow),
+                           "--events", events["events"], "--json"],
+                          capture_output=True, text=True, check=True)
+    assert json.loads(done.stdout)["detections"] == expected["detections"]
+    others = [c for c in full.channels if c not in own]  # every channel but the model's
+    lacking = tmp_path / "lacking.csv"
+    np.savetxt(lacking, full.data[:, [full.channels.index(c) for c in others]],
+               delimiter=",", header=",".join(others), comments="")
+    missing = client.post("/v1/models/snap/versions/1/detect", headers=a, files={
+        "file": ("lacking.csv", lacking.read_bytes(), "text/csv")})
+    assert missing.status_code == 422 and own[0] in missing.json()["detail"]
+    assert counts(app) == before
+
+
 def test_jobs_finishing_at_the_same_moment_get_distinct_versions(registered):
     app, _, _, _, job, _ = registered
     sessions = make_sessionmaker(app.state.engine)
@@ -216,3 +261,75 @@ def test_transient_detect_offline_reports_what_the_server_does(registered, tmp_p
     missing = subprocess.run([TRANSIENT, "detect", str(tmp_path / "none.zip"),
                               str(folder / entry["file"])], capture_output=True, text=True)
     assert missing.returncode == 2 and "none.zip" in missing.stderr
+
+
+def test_lifecycle_deletes_through_the_client(registered, tmp_path):
+    """Runs last (it deletes v1): versions pinned by an alias, jobs that made a version or
+    still run, and datasets a queued job uses answer 409; then each goes, others' are 404,
+    and the sweeper frees what no row refers to any more."""
+    import zipfile
+
+    from api.client import ApiError, Client
+    from api.datasets.service import referenced_blobs
+
+    app, client, a, b, job, _ = registered
+    dataset_id = job["dataset_id"]
+    with transaction(make_sessionmaker(app.state.engine)) as s:  # a finished job, no version
+        done = s.get(Job, job["id"])
+        twin = Job(**{c.name: getattr(done, c.name) for c in Job.__table__.columns
+                      if c.name != "id"})
+        s.add(twin)
+        s.flush()
+        twin_id = twin.id
+
+    def session_client(auth):
+        return Client("http://testserver", auth["Authorization"].split()[1],
+                      transport=client._transport, retries=0)
+
+    def refused(call, *args) -> ApiError:
+        with pytest.raises(ApiError) as info:
+            call(*args)
+        return info.value
+
+    with session_client(a) as c, session_client(b) as other:
+        c.set_alias("snap", "production", 1)
+        pinned = refused(c.delete_version, "snap", 1)
+        assert pinned.status == 409 and "production" in pinned.detail
+        made = refused(c.delete_job, job["id"])
+        assert made.status == 409 and "version 1 of model 'snap'" in made.detail
+        assert refused(other.delete_alias, "snap", "production").status == 404
+        assert refused(other.delete_version, "snap", 1).status == 404
+        c.delete_alias("snap", "production")
+        assert refused(c.delete_alias, "snap", "production").status == 404
+        c.delete_version("snap", 1)
+        assert refused(c.version, "snap", 1).status == 404
+        assert 1 not in [v.version for v in c.versions("snap")]
+        assert refused(other.delete_job, job["id"]).status == 404
+        c.delete_job(job["id"])
+        assert refused(c.job, job["id"]).status == 404
+
+        queued = c.submit_job(dataset_id, "snap", profile="quick", model_name="other")
+        busy = refused(c.delete_dataset, dataset_id)
+        assert busy.status == 409 and queued.id in busy.detail
+        running = refused(c.delete_job, queued.id)
+        assert running.status == 409 and "only a finished job" in running.detail
+        c.cancel_job(queued.id)
+        c.delete_job(queued.id)
+
+        out = c.export_dataset(dataset_id, tmp_path / "export.zip")
+        with zipfile.ZipFile(out) as z:
+            assert len(json.loads(z.read("labels.json"))) == 12
+        shas = [r.sha256 for r in c.recordings(dataset_id)]
+        assert refused(other.delete_dataset, dataset_id).status == 404
+        c.delete_dataset(dataset_id)
+        assert refused(c.dataset, dataset_id).status == 404
+        # the other versions' jobs stay, without their dataset
+        assert c.job(twin_id).dataset_id is None
+        assert all(j.dataset_id is None for j in c.jobs())
+        c.delete_job(twin_id)
+
+    with transaction(make_sessionmaker(app.state.engine)) as s:
+        keep = referenced_blobs(s)
+    removed = app.state.store.sweep(keep, older_than_s=-1)
+    assert set(shas) <= set(removed)
+    assert not any(app.state.store.path_of(sha).exists() for sha in shas)
