@@ -77,8 +77,9 @@ def snap():
 
 def fitted(snap, kind: str) -> FitResult:
     config = DetectorConfig(kind, ("Fz", "Tx"), npre=8, npost=2, params=PARAMS.get(kind, {}))
-    return fit_detector(snap, "snap", config, Settings(mining_iterations=2, arming_s=0.02),
-                        seed=0)
+    # no test set: the three validation recordings stay those the PARAMS were chosen on
+    settings = Settings(mining_iterations=2, arming_s=0.02, test_fraction=0.0)
+    return fit_detector(snap, "snap", config, settings, seed=0)
 
 
 def readme_snippet(readme: str) -> str:
