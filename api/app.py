@@ -13,6 +13,7 @@ from starlette.exceptions import HTTPException
 from api import apidocs, openapi
 from api.db import make_engine, make_sessionmaker
 from api.errors import PROBLEM_JSON, Problem
+from api.limits import JsonGuard, RateLimiter
 from api.observability.metrics import Metrics
 from api.observability.middleware import RequestMiddleware
 from api.settings import ServiceSettings
@@ -21,9 +22,11 @@ from api.uploads.body_limit import BodyLimit
 
 
 def problem_response(problem: Problem) -> JSONResponse:
-    headers = {"WWW-Authenticate": "Bearer"} if problem.status == 401 else None
+    headers = {"WWW-Authenticate": "Bearer"} if problem.status == 401 else {}
+    if "retry_after" in problem.extra:  # 429 of the limits (api/limits.py)
+        headers["Retry-After"] = str(problem.extra["retry_after"])
     return JSONResponse(problem.body(), status_code=problem.status, media_type=PROBLEM_JSON,
-                        headers=headers)
+                        headers=headers or None)
 
 
 def _validation_detail(exc: RequestValidationError) -> Problem:
@@ -65,6 +68,8 @@ def create_app(settings: ServiceSettings | None = None, job_events=None,
     app.state.job_events = job_events
     app.state.web_secret = None  # set by the web app (api.web.install)
     app.state.metrics = Metrics(app.state.sessions, queue_length)
+    app.state.rate_limiter = RateLimiter(settings.rate_limit_per_s, settings.rate_limit_burst)
+    app.add_middleware(JsonGuard)
     app.add_middleware(BodyLimit, max_bytes=settings.max_json_bytes)
     app.add_middleware(RequestMiddleware, metrics=app.state.metrics)
 

@@ -12,6 +12,7 @@ from sqlalchemy.orm import Session
 
 from api.db import Workspace
 from api.errors import Unauthorized
+from api.limits import check_rate
 from api.openapi import BEARER
 from api.storage import ArtifactStore
 
@@ -55,10 +56,12 @@ def workspace(request: Request, db: DbSession,
         if web is not None:
             if request.method in security.UNSAFE_METHODS:
                 security.check_csrf(web, request.headers.get(security.CSRF_HEADER))
+            check_rate(request.app.state.rate_limiter, web.workspace.id)
             return web.workspace
     found = verify(db, bearer.credentials.strip()) if bearer is not None else None
     if found is None:
         raise Unauthorized("a valid API key is required: Authorization: Bearer <key>")
+    check_rate(request.app.state.rate_limiter, bearer.credentials.strip())
     return found
 
 

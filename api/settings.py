@@ -53,6 +53,19 @@ class ServiceSettings(BaseSettings):
     zip_max_bytes: int = Field(4 * GiB, gt=0)
     max_running_jobs: int = Field(2, gt=0)
 
+    # limits per request, key and workspace (see api/limits.py and docs/deployment.md)
+    max_channels: int = Field(64, gt=0, le=100_000)
+    max_events_per_recording: int = Field(10_000, gt=0)
+    max_units_per_job: int = Field(10_000, gt=0)
+    max_queued_jobs: int = Field(20, gt=0)
+    queue_retry_after_s: int = Field(30, gt=0, le=86_400)
+    max_workspace_bytes: int = Field(50 * GiB, gt=0)
+    # a token bucket per API key in each API process; 0 turns the limit off
+    rate_limit_per_s: float = Field(50.0, ge=0)
+    rate_limit_burst: int = Field(500, gt=0)
+    # when set, /metrics wants Authorization: Bearer <this token>
+    metrics_token: str | None = Field(None, min_length=16)
+
     # jobs (see api/jobs/lifecycle.py and workers/)
     workers: int | None = Field(None, gt=0)
     lease_s: float = Field(30.0, gt=0)
@@ -85,7 +98,8 @@ class ServiceSettings(BaseSettings):
     session_hours: float = Field(12.0, gt=0, le=24 * 30)
     max_compare_recordings: int = Field(500, gt=0)
 
-    @field_validator("database_url", "broker_url", "session_secret", mode="before")
+    @field_validator("database_url", "broker_url", "session_secret", "metrics_token",
+                     mode="before")
     @classmethod
     def _blank_is_unset(cls, value: Any) -> Any:
         if isinstance(value, str) and not value.strip():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
@@ -34,6 +35,21 @@ def check_types(instance: Any) -> None:
             raise ValueError(f"{f.name} must be {kind}, got {value!r}")
 
 
+#: upper bounds of the settings a job may ask for: each multiplies a unit's work, and a
+#: shared service must refuse e.g. ``seeds: 1e9`` at once instead of running it for years
+MAX_SEEDS = 100
+MAX_MINING_ITERATIONS = 100
+MAX_BACKGROUND_PER_RECORDING = 10_000
+MAX_SAMPLES_SETTING = 1_000_000  # label_tolerance, baseline_samples, max_delay, refractory
+MAX_COST = 1e6
+MAX_HORIZON_S = 3600.0
+
+
+def finite(*values: float) -> bool:
+    """True when every value is a finite number (NaN and ±inf are not)."""
+    return all(math.isfinite(v) for v in values)
+
+
 @dataclass(frozen=True)
 class Settings:
     """Every knob of training and evaluation; defaults as in SPEC §3 and S.
@@ -64,18 +80,27 @@ class Settings:
     def __post_init__(self) -> None:
         check_types(self)
         checks = [
-            (self.cost_fp > 0 and self.cost_fn > 0, "cost_fp and cost_fn must be > 0"),
-            (self.label_tolerance >= 0, "label_tolerance must be ≥ 0"),
-            (self.background_per_recording >= 1, "background_per_recording must be ≥ 1"),
-            (self.mining_iterations >= 1, "mining_iterations must be ≥ 1"),
-            (self.seeds >= 1, "seeds must be ≥ 1"),
+            (finite(self.cost_fp, self.cost_fn) and 0 < self.cost_fp <= MAX_COST
+             and 0 < self.cost_fn <= MAX_COST, f"cost_fp and cost_fn must be in (0, {MAX_COST:g}]"),
+            (0 <= self.label_tolerance <= MAX_SAMPLES_SETTING,
+             f"label_tolerance must be in 0..{MAX_SAMPLES_SETTING}"),
+            (1 <= self.background_per_recording <= MAX_BACKGROUND_PER_RECORDING,
+             f"background_per_recording must be in 1..{MAX_BACKGROUND_PER_RECORDING}"),
+            (1 <= self.mining_iterations <= MAX_MINING_ITERATIONS,
+             f"mining_iterations must be in 1..{MAX_MINING_ITERATIONS}"),
+            (1 <= self.seeds <= MAX_SEEDS, f"seeds must be in 1..{MAX_SEEDS}"),
             (0 < self.validation_fraction < 1, "validation_fraction must be in (0, 1)"),
             (self.offset in ("auto", "baseline", "window"), "offset must be auto|baseline|window"),
-            (self.baseline_samples >= 1, "baseline_samples must be ≥ 1"),
+            (1 <= self.baseline_samples <= MAX_SAMPLES_SETTING,
+             f"baseline_samples must be in 1..{MAX_SAMPLES_SETTING}"),
             (self.replay in ("auto", *REPLAY_MODES), "replay must be auto|first|continuous"),
-            (self.max_delay >= 0, "max_delay must be ≥ 0"),
-            (self.refractory is None or self.refractory >= 1, "refractory must be ≥ 1"),
-            (self.threshold_horizon_s > 0, "threshold_horizon_s must be > 0"),
+            (0 <= self.max_delay <= MAX_SAMPLES_SETTING,
+             f"max_delay must be in 0..{MAX_SAMPLES_SETTING}"),
+            (self.refractory is None or 1 <= self.refractory <= MAX_SAMPLES_SETTING,
+             f"refractory must be in 1..{MAX_SAMPLES_SETTING}"),
+            (finite(self.threshold_horizon_s) and 0 < self.threshold_horizon_s <= MAX_HORIZON_S,
+             f"threshold_horizon_s must be in (0, {MAX_HORIZON_S:g}]"),
+            (finite(self.decision_threshold), "decision_threshold must be a finite number"),
         ]
         for ok, message in checks:
             if not ok:

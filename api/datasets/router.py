@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import PurePosixPath
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response
 from starlette.concurrency import run_in_threadpool
 
 from api import deps
+from api import limits as bounds
 from api.openapi import multipart_body
 from api.uploads.multipart import FormLimits, parse_form
 from core.suggestions import MAX_SUGGESTIONS
@@ -59,9 +61,21 @@ async def uploaded_file(request: Request, db, workspace_id: str, dataset_id: str
         yield dataset, form
 
 
+def checked_upload(request: Request, db, store, workspace_id: str, form, *,
+                   archive: bool = False) -> None:
+    """The workspace's storage quota, and for one recording its columns and events, from
+    the file's header and the form alone (``api.limits``), before anything is parsed."""
+    settings, upload = request.app.state.settings, form.files["file"]
+    bounds.check_storage(db, store, workspace_id, upload.size, settings)
+    if not archive:
+        suffix = PurePosixPath(upload.filename or "").suffix.lower()
+        bounds.check_upload(settings, upload, form.fields, suffix)
+
+
 @router.post("/datasets", status_code=201, response_model=DatasetOut, responses=ERRORS)
 def create_dataset(body: DatasetCreate, ws: deps.CurrentWorkspace,
-                   db: deps.DbSession):
+                   db: deps.DbSession, request: Request):
+    bounds.check_channels(len(body.channels or ()), request.app.state.settings)
     return service.create_dataset(db, ws.id, body)
 
 
@@ -88,6 +102,7 @@ async def upload_recording(dataset_id: str, request: Request, response: Response
 
     The same bytes again answer 200 with the existing recording."""
     async with uploaded_file(request, db, ws.id, dataset_id, store) as (dataset, form):
+        checked_upload(request, db, store, ws.id, form)
         # parsing and hashing are CPU and disk work: keep them off the event loop
         row, created = await run_in_threadpool(service.ingest_upload, db, store, dataset,
                                                form.files["file"], form.fields)
@@ -113,7 +128,8 @@ def get_recording(recording_id: str, ws: deps.CurrentWorkspace,
 @router.patch("/recordings/{recording_id}", response_model=RecordingOut, responses=ERRORS)
 def relabel_recording(recording_id: str, patch: RecordingPatch,
                       ws: deps.CurrentWorkspace,
-                      db: deps.DbSession):
+                      db: deps.DbSession, request: Request):
+    bounds.check_events(len(patch.events or ()), request.app.state.settings)
     return service.relabel(db, repository.recording(db, ws.id, recording_id), patch)
 
 
@@ -131,6 +147,7 @@ async def import_recordings(dataset_id: str, request: Request, ws: deps.CurrentW
                             db: deps.DbSession, store: deps.Store):
     """Bulk upload: a zip in the folder format (multipart field ``file``); all or nothing."""
     async with uploaded_file(request, db, ws.id, dataset_id, store) as (dataset, form):
+        checked_upload(request, db, store, ws.id, form, archive=True)
         rows, created = await run_in_threadpool(service.import_archive, db, store, dataset,
                                                 form.files["file"], request.app.state.settings)
     return {"created": created, "existing": len(rows) - created, "recordings": rows}

@@ -14,7 +14,8 @@ class DatasetCreate(BaseModel):
 
     name: str = Field(min_length=1, max_length=200)
     channels: list[str] | None = Field(default=None, min_length=1)
-    sample_rate_hz: float | None = Field(default=None, gt=0)
+    # a rate outside this range is a unit mistake (and 5e-324 Hz breaks every plot)
+    sample_rate_hz: float | None = Field(default=None, ge=1e-3, le=1e9)
 
 
 class DatasetOut(BaseModel):
@@ -39,7 +40,7 @@ class EventIn(BaseModel):
 
     label: str = Field(min_length=1, max_length=100)
     index: int | None = Field(default=None, ge=0)
-    t: float | None = Field(default=None, ge=0)
+    t: float | None = Field(default=None, ge=0, le=1e9)  # seconds (over 30 years)
 
     @model_validator(mode="after")
     def _one_position(self) -> EventIn:

@@ -15,6 +15,7 @@ from pathlib import PurePosixPath
 import numpy as np
 from sqlalchemy.orm import Session
 
+from api import limits
 from api.db import Dataset, Recording
 from api.errors import Conflict, Unprocessable, UnsupportedMediaType
 from api.storage import ArtifactStore, Blob
@@ -193,6 +194,7 @@ def import_archive(session: Session, store: ArtifactStore, dataset: Dataset,
             raise as_problem(exc) from None
     for file, _, rec in listed:
         check_against(dataset, rec, file)
+        limits.check_recording(settings, rec, file)
     rows, created = [], 0
     for file, raw, rec in listed:
         sha = hashlib.sha256(raw).hexdigest()

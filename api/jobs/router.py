@@ -10,6 +10,7 @@ from fastapi.responses import HTMLResponse
 
 from api import deps
 from api.datasets.router import PROBLEM
+from api.limits import check_job_queue
 from api.webhooks.service import checked_notify_url
 
 from . import repository, service
@@ -26,7 +27,8 @@ def _events(request: Request) -> service.JobEvents:
 def submit_and_dispatch(request: Request, db, store, workspace_id: str, body: JobCreate):
     """Validate, store and commit a submission, then tell the executor (the API's and the
     web app's submit both go through here)."""
-    submission = service.prepare(db, store, workspace_id, body)
+    submission = service.prepare(db, store, workspace_id, body,
+                                 request.app.state.settings.max_units_per_job)
     db.commit()  # SQLite: no write lock held while the prepared data is stored
     job = service.submit(db, store, workspace_id, body, submission,
                          request.app.state.settings.max_running_jobs)
@@ -49,6 +51,7 @@ def submit_job(body: JobCreate, request: Request, response: Response,
                ws: deps.CurrentWorkspace, db: deps.DbSession, store: deps.Store):
     """Submit a search; 202 with the job (``queued`` or ``running``) and its Location."""
     checked_notify_url(body.notify_url, ws, request.app.state.settings)
+    check_job_queue(db, ws.id, request.app.state.settings)
     job = submit_and_dispatch(request, db, store, ws.id, body)
     response.headers["Location"] = f"/v1/jobs/{job.id}"
     return service.views(db, [job])[0]

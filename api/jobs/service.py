@@ -20,6 +20,7 @@ from api.datasets import repository as datasets
 from api.db import FINAL_STATUSES, Job
 from api.db.models import utcnow
 from api.errors import Conflict, Unprocessable
+from api.limits import check_job_units
 from api.storage import ArtifactStore
 from core.preparation import PreparedData
 from core.recordings import RecordingError
@@ -61,10 +62,13 @@ class Submission:
 
 
 def prepare(session: Session, store: ArtifactStore, workspace_id: str,
-            body: JobCreate) -> Submission:
-    """The spec and the prepared data of a submission (422 if the search cannot run)."""
+            body: JobCreate, max_units: int | None = None) -> Submission:
+    """The spec and the prepared data of a submission (422 if the search cannot run, or
+    when it could build more than ``max_units`` units: counted before anything is read)."""
     dataset = datasets.dataset(session, workspace_id, body.dataset_id)
     spec = job_spec(body)
+    if max_units is not None:
+        check_job_units(spec, len(dataset.channels or ()), max_units)
     try:
         recordings, shas = load_dataset(session, store, dataset)
     except RecordingError as exc:

@@ -8,6 +8,9 @@ from sqlalchemy.orm import Session
 from api.db import Model, ModelAlias, ModelVersion
 from api.errors import NotFound
 
+#: versions are 32-bit integers in the database (a larger number names no version)
+MAX_VERSION = 2**31 - 1
+
 
 def model(session: Session, workspace_id: str, name: str) -> Model:
     found = session.scalar(select(Model).where(Model.workspace_id == workspace_id,
@@ -36,7 +39,10 @@ def aliases(session: Session, model_ids: list[str]) -> list[ModelAlias]:
 
 def version(session: Session, found: Model, ref: str) -> ModelVersion:
     """Version ``ref`` of the model: a number, or an alias naming one."""
-    number: int | None = int(ref) if ref.isdigit() else None
+    # ASCII digits only: int() also reads "١" and "𝟙" as 1 and str.isdigit admits "²"
+    number: int | None = int(ref) if ref.isascii() and ref.isdigit() else None
+    if number is not None and number > MAX_VERSION:
+        number = None  # beyond any stored version (and the database's integers)
     if number is None:
         alias = session.get(ModelAlias, (found.id, ref))
         number = alias.version if alias is not None else None

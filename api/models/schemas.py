@@ -13,7 +13,7 @@ ALIAS = r"^[A-Za-z][A-Za-z0-9._-]{0,99}$"
 class AliasSet(BaseModel):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"version": 3}]})
 
-    version: int = Field(ge=1)
+    version: int = Field(ge=1, le=2**31 - 1)
 
 
 class AliasOut(BaseModel):

@@ -43,7 +43,7 @@ def set_alias(name: str, request: Request, web: WebForm, db: deps.DbSession):
         raise Unprocessable("an alias is a letter then up to 99 letters, digits, '.', '_' or "
                             "'-'", field="alias")
     version = form_field(request, "version")
-    if not version.isdigit():
+    if not (version.isascii() and version.isdigit()) or int(version[:11]) >= 2**31:
         raise Unprocessable("choose a version", field="version")
     service.set_alias(db, repository.model(db, web.workspace.id, name), alias, int(version))
     return see_other(f"/models/{name}")

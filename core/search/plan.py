@@ -152,7 +152,7 @@ def staged_tables(spec: JobSpec, data: PreparedData, history: History) -> list[d
     kept = staged.best_subsets(spec, data, history)
     channel_rows = []
     for initial in staged.INITIALS:
-        for subset in staged.subsets(len(data.channels)):
+        for subset in staged.searched_subsets(spec, len(data.channels)):
             costs = staged.config_costs(history["channels"], initial, subset, n, n)
             c = staged.Candidate(initial, subset, n, n)
             channel_rows.append(_row(data, c, cost=sum(costs) / len(costs), costs=costs,

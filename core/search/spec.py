@@ -10,9 +10,16 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
-from ..config import Settings, check_types
+from ..config import Settings, check_types, finite
 
 PROCEDURES = ("staged", "rnn")
+#: upper bounds of the stage settings (each multiplies the units of a job or their work)
+MAX_GRID_POINTS = 50  # values in each of primal_P, dual_P, dual_l
+MAX_REFINE_POINTS = 25
+MAX_DUAL_REFINE_POINTS = 10
+MAX_RNN_RATIO = 1000
+MAX_GRID_VALUE = 1e12
+MAX_PENALTY = 1e6
 
 
 @dataclass(frozen=True)
@@ -43,15 +50,22 @@ class StageSettings:
         checks = [
             (1 <= self.n_max <= 200, "n_max must be in 1..200"),
             (1 <= self.max_channels <= 16, "max_channels must be in 1..16"),
-            (self.p1 >= 0 and self.p2 >= 0, "p1 and p2 must be ≥ 0"),
-            (self.sweep_step >= 1, "sweep_step must be ≥ 1"),
-            (all(v > 0 for v in (*self.primal_P, *self.dual_P, *self.dual_l)),
-             "grid values must be > 0"),
+            (finite(self.p1, self.p2) and 0 <= self.p1 <= MAX_PENALTY
+             and 0 <= self.p2 <= MAX_PENALTY, f"p1 and p2 must be in [0, {MAX_PENALTY:g}]"),
+            (1 <= self.sweep_step <= 200, "sweep_step must be in 1..200"),
+            (all(finite(v) and 0 < v <= MAX_GRID_VALUE
+                 for v in (*self.primal_P, *self.dual_P, *self.dual_l)),
+             f"grid values must be in (0, {MAX_GRID_VALUE:g}]"),
             (len(self.primal_P) >= 1 and len(self.dual_P) >= 1 and len(self.dual_l) >= 1,
              "grids must not be empty"),
-            (self.refine_points >= 1 and self.dual_refine_points >= 1,
-             "refine points must be ≥ 1"),
-            (self.rnn_ratio >= 1 and self.rnn_final_ratio >= 1, "RNN ratios must be ≥ 1"),
+            (max(len(self.primal_P), len(self.dual_P), len(self.dual_l)) <= MAX_GRID_POINTS,
+             f"grids hold at most {MAX_GRID_POINTS} values each"),
+            (1 <= self.refine_points <= MAX_REFINE_POINTS,
+             f"refine_points must be in 1..{MAX_REFINE_POINTS}"),
+            (1 <= self.dual_refine_points <= MAX_DUAL_REFINE_POINTS,
+             f"dual_refine_points must be in 1..{MAX_DUAL_REFINE_POINTS}"),
+            (1 <= self.rnn_ratio <= MAX_RNN_RATIO and 1 <= self.rnn_final_ratio <= MAX_RNN_RATIO,
+             f"RNN ratios must be in 1..{MAX_RNN_RATIO}"),
         ]
         for ok, message in checks:
             if not ok:

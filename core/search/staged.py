@@ -1,7 +1,8 @@
 """The staged search of S III-F as units and reducers.
 
-Stages: ``channels`` (every non-empty channel subset at npre = npost = n_max, for LS and
-AdaBoost; the best subset of each size 1..max_channels per initial training ``ls``,
+Stages: ``channels`` (every non-empty channel subset of at most ``max_channels`` channels
+at npre = npost = n_max, for LS and AdaBoost: larger subsets could never be kept, so they
+are not evaluated; the best subset of each size 1..max_channels per initial training ``ls``,
 ``boost``, ``ls+boost``), ``npost`` (0..n_max at npre = n_max, by J1 = J + p1·npost², S
 eq. 10), ``npre`` (0..n_max at the chosen npost, by J2 = J + p2·npre, S III-F-3),
 ``svm_coarse`` and ``svm_refine`` (primal SVM over P, dual SVM over (P, l), S III-F-4) and
@@ -43,9 +44,16 @@ class Candidate:
     npost: int
 
 
-def subsets(n_channels: int) -> list[tuple[int, ...]]:
-    """Every non-empty channel subset, by size then lexicographically (63 for 6)."""
-    return [c for k in range(1, n_channels + 1) for c in combinations(range(n_channels), k)]
+def subsets(n_channels: int, max_size: int | None = None) -> list[tuple[int, ...]]:
+    """Every non-empty channel subset of at most ``max_size`` channels (default: all), by
+    size then lexicographically (63 for 6; 56 for 6 with ``max_size`` 4)."""
+    largest = n_channels if max_size is None else min(max_size, n_channels)
+    return [c for k in range(1, largest + 1) for c in combinations(range(n_channels), k)]
+
+
+def searched_subsets(spec: JobSpec, n_channels: int) -> list[tuple[int, ...]]:
+    """The subsets the channel stage evaluates: sizes 1..max_channels (S III-F-1)."""
+    return subsets(n_channels, spec.stages.max_channels)
 
 
 def config_costs(records: dict[str, dict], initial: str, channels, npre, npost) -> list[float]:
@@ -66,7 +74,7 @@ def channel_units(spec: JobSpec, data: PreparedData) -> tuple[Unit, ...]:
     n = spec.stages.n_max
     return unique_units([
         evaluation_unit("channels", evaluation_task(kind, subset, n, n))
-        for subset in subsets(len(data.channels))
+        for subset in searched_subsets(spec, len(data.channels))
         for kind in ("ls", "boost")
     ])
 
@@ -77,7 +85,7 @@ def best_subsets(spec: JobSpec, data: PreparedData, history: History) -> list[Ca
     kept = []
     for initial in INITIALS:
         for size in range(1, min(spec.stages.max_channels, len(data.channels)) + 1):
-            pool = [s for s in subsets(len(data.channels)) if len(s) == size]
+            pool = list(combinations(range(len(data.channels)), size))
             chosen = best(pool, lambda s, i=initial: _mean(config_costs(records, i, s, n, n)),
                           tie=lambda s: s)
             kept.append(Candidate(initial, chosen, n, n))

@@ -100,3 +100,13 @@ def test_the_rnn_plan_grows_then_lowers(tiny_snap):
     assert chosen["npost"] <= chosen["npre"]
     assert tables["rnn_final"][0]["ratio"] == 8
     assert {"tp", "tn", "fp", "fn", "precision", "recall", "f1"} <= set(grow[0])
+
+
+def test_the_unit_count_from_the_spec_bounds_every_stage_of_a_run(paper_run):
+    from core.search import max_units
+    from core.search.count import channel_stage_units
+
+    spec, data, _, _, stages = paper_run
+    totals = dict(stages)
+    assert totals["channels"] == channel_stage_units(3, spec.stages.max_channels) == 2 * 7
+    assert sum(totals.values()) <= max_units(spec, len(data.channels))
