@@ -29,6 +29,19 @@ def problem_response(problem: Problem) -> JSONResponse:
                         headers=headers or None)
 
 
+def check_metrics_token(token: str | None, header: str | None) -> None:
+    """401 unless ``header`` is ``Bearer <token>`` (no check when no token is set)."""
+    import hmac
+
+    if token is None:
+        return
+    scheme, _, given = (header or "").partition(" ")
+    if scheme.lower() != "bearer" or not hmac.compare_digest(given.strip().encode(),
+                                                             token.encode()):
+        raise Problem("/metrics wants Authorization: Bearer <TRANSIENT_METRICS_TOKEN>",
+                      status=401, title="Unauthorized")
+
+
 def _validation_detail(exc: RequestValidationError) -> Problem:
     errors = exc.errors()
     first = errors[0] if errors else {}
@@ -50,6 +63,7 @@ def create_app(settings: ServiceSettings | None = None, job_events=None,
     imports the workers)."""
     from api.datasets.router import router as datasets
     from api.jobs.router import router as jobs
+    from api.keys_router import router as keys
     from api.models.router import router as models
     from api.web import install as install_web
     from api.web import page_problem
@@ -107,9 +121,12 @@ def create_app(settings: ServiceSettings | None = None, job_events=None,
 
     @app.get("/metrics", tags=["health"], response_class=Response,
              responses={200: {"content": {"text/plain": {}}}})
-    def metrics() -> Response:
+    def metrics(request: Request) -> Response:
         """Prometheus metrics: HTTP requests and latency; jobs, units and queue depth from
-        the database. Unauthenticated like /healthz: do not expose it publicly."""
+        the database (a snapshot at most 5 s old). With TRANSIENT_METRICS_TOKEN set it
+        wants ``Authorization: Bearer <token>``; without, it is open like /healthz: do not
+        expose it publicly then."""
+        check_metrics_token(settings.metrics_token, request.headers.get("authorization"))
         body, content_type = app.state.metrics.render()
         return Response(body, media_type=content_type)
 
@@ -117,6 +134,7 @@ def create_app(settings: ServiceSettings | None = None, job_events=None,
     app.include_router(jobs)
     app.include_router(models)
     app.include_router(webhooks)
+    app.include_router(keys)
     openapi.install(app)
     apidocs.install(app)
     install_web(app)

@@ -125,6 +125,40 @@ def revoke_key(session: Session, prefix: str) -> bool:
     return True
 
 
+def workspace_keys(session: Session, workspace_id: str) -> list[ApiKey]:
+    """The workspace's keys, oldest first (prefixes and dates; hashes are never shown)."""
+    return list(session.scalars(select(ApiKey).where(ApiKey.workspace_id == workspace_id)
+                                .order_by(ApiKey.created_at, ApiKey.prefix)))
+
+
+def _bare_prefix(prefix: str) -> str:
+    """``tr_<prefix>``, ``tr_<prefix>_<secret>`` or ``<prefix>`` → ``<prefix>``."""
+    prefix = prefix.strip()
+    if prefix.startswith(f"{KEY_PREFIX}_"):
+        prefix = prefix.split("_")[1]
+    return prefix
+
+
+def workspace_key(session: Session, workspace_id: str, prefix: str | None) -> ApiKey | None:
+    """The workspace's key with this prefix, or None (also for another workspace's)."""
+    if not prefix:
+        return None
+    return session.scalars(select(ApiKey).where(
+        ApiKey.workspace_id == workspace_id,
+        ApiKey.prefix == _bare_prefix(prefix))).one_or_none()
+
+
+def revoke_workspace_key(session: Session, workspace_id: str, prefix: str) -> bool:
+    """Revoke the workspace's key with this prefix; ``False`` if the workspace has none."""
+    row = workspace_key(session, workspace_id, prefix)
+    if row is None:
+        return False
+    if row.revoked_at is None:
+        row.revoked_at = datetime.now(UTC)
+        session.flush()
+    return True
+
+
 def ensure_default_workspace(session: Session) -> tuple[Workspace, str | None]:
     """On first start (no workspace at all) create ``default`` with a key.
 

@@ -33,6 +33,7 @@ from api.datasets.schemas import (
     SuggestionsOut,
 )
 from api.jobs.schemas import JobOut
+from api.keys_schemas import KeyOut
 from api.models.schemas import AliasOut, DetectOut, ModelOut, VersionOut
 from api.webhooks.schemas import DeliveryOut, SecretOut
 
@@ -323,6 +324,19 @@ class Client:
                 "POST", f"/v1/models/{name}/versions/{version}/detect", idempotent=True,
                 data=data, files={"file": (path.name, handle, "application/octet-stream")})
         return DetectOut.model_validate(response.json())
+
+    # -- keys ---------------------------------------------------------------------------
+    def list_keys(self) -> list[KeyOut]:
+        """The workspace's API keys (prefixes and dates; never a secret)."""
+        return [KeyOut.model_validate(k) for k in self._json("GET", "/v1/keys")]
+
+    def create_key(self) -> KeyOut:
+        """A new key of the workspace; ``.key`` holds it, the only time it is shown."""
+        return KeyOut.model_validate(self._json("POST", "/v1/keys", expect=(201,)))
+
+    def revoke_key(self, prefix: str) -> None:
+        """Revoke one of the workspace's keys by its prefix: it answers 401 from now on."""
+        self.http.request("DELETE", f"/v1/keys/{prefix}", expect=(204,))
 
     # -- webhooks -----------------------------------------------------------------------
     def rotate_webhook_secret(self) -> SecretOut:

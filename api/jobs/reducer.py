@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 
-from sqlalchemy import func, select, text
+from sqlalchemy import func, insert, select, text
 from sqlalchemy.orm import Session, sessionmaker
 
 from api.db import Job, JobUnit, read_only, transaction
@@ -32,10 +32,13 @@ LoadPrepared = Callable[[str], PreparedData]
 
 
 def add_stage(session: Session, job: Job, stage: Stage) -> None:
-    """The stage's units as pending rows (each one an outbox entry, not yet dispatched)."""
-    for seq, unit in enumerate(stage.units):
-        session.add(JobUnit(job_id=job.id, stage=stage.name, seq=seq, key=unit.key,
-                            task=unit.task))
+    """The stage's units as pending rows (each one an outbox entry, not yet dispatched),
+    in one bulk INSERT: no ORM object per unit, so the write lock is held for the insert
+    alone (the unit count is bounded before: ``api.limits.check_job_units``)."""
+    if stage.units:
+        session.execute(insert(JobUnit), [
+            {"job_id": job.id, "stage": stage.name, "seq": seq, "key": unit.key,
+             "task": unit.task} for seq, unit in enumerate(stage.units)])
     job.stage = stage.name
 
 

@@ -22,13 +22,23 @@ Two kinds of series, and why:
   ``transient_database_up`` is 0 when the scrape could not read the database (the
   database series are then missing, not zero).
 
-The endpoint is unauthenticated like ``/healthz``: operators must not expose it publicly
-(it reveals how busy the service is, not any workspace's data).
+The database series are a **snapshot** refreshed at most every ``SNAPSHOT_S`` seconds
+(5): a scrape within that window answers from memory, and while one scrape refreshes it
+the others answer from the previous snapshot instead of waiting. So any number of
+scrapers cost the database at most one set of aggregate queries per window, whatever the
+size of the unit table. The series are then up to ``SNAPSHOT_S`` old, which is far below
+any Prometheus scrape interval worth using.
+
+With ``TRANSIENT_METRICS_TOKEN`` set, ``/metrics`` wants ``Authorization: Bearer <token>``
+(401 otherwise); without it the endpoint is open like ``/healthz``, and operators must not
+expose it publicly (it reveals how busy the service is, not any workspace's data).
 """
 
 from __future__ import annotations
 
 import logging
+import threading
+import time
 from collections.abc import Callable, Iterable, Iterator
 
 from prometheus_client import (
@@ -60,20 +70,43 @@ BUCKETS = (0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 
 
 #: the broker's queue length, or None when it cannot be asked
 QueueLength = Callable[[], int | None]
+#: seconds a snapshot of the database series is served before it is refreshed
+SNAPSHOT_S = 5.0
 
 
 class DatabaseCollector(Collector):
-    """The job and unit series, queried from the database at each scrape."""
+    """The job and unit series from the database, as a snapshot at most ``snapshot_s`` old."""
 
     def __init__(self, sessions: sessionmaker[Session],
-                 queue_length: QueueLength | None = None) -> None:
+                 queue_length: QueueLength | None = None, *, snapshot_s: float = SNAPSHOT_S,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.sessions = sessions
         self.queue_length = queue_length
+        self.snapshot_s, self.clock = snapshot_s, clock
+        self._snapshot: tuple[float, list[Metric]] | None = None
+        self._refreshing = threading.Lock()
 
     def describe(self) -> Iterable[Metric]:
         return []  # no query at registration time
 
     def collect(self) -> Iterator[Metric]:
+        yield from self._database_series()
+        if self.queue_length is not None:
+            yield from self._broker_series()
+
+    def _database_series(self) -> list[Metric]:
+        """The snapshot, refreshed by one scrape when it is older than ``snapshot_s``."""
+        snapshot = self._snapshot
+        fresh = snapshot is not None and self.clock() - snapshot[0] < self.snapshot_s
+        if fresh or not self._refreshing.acquire(blocking=snapshot is None):
+            return snapshot[1]  # fresh, or another scrape is refreshing it right now
+        try:
+            self._snapshot = (self.clock(), self._read())
+        finally:
+            self._refreshing.release()
+        return self._snapshot[1]
+
+    def _read(self) -> list[Metric]:
         up = GaugeMetricFamily("transient_database_up",
                                "1 if this scrape could read the database")
         try:
@@ -84,8 +117,9 @@ class DatabaseCollector(Collector):
             families = []
         else:
             up.add_metric([], 1)
-        yield up
-        yield from families
+        return [up, *families]
+
+    def _broker_series(self) -> Iterator[Metric]:
         if self.queue_length is not None:
             waiting = self.queue_length()
             if waiting is not None:
@@ -126,14 +160,15 @@ class Metrics:
     """One app's registry: its HTTP instruments and the database collector."""
 
     def __init__(self, sessions: sessionmaker[Session],
-                 queue_length: QueueLength | None = None) -> None:
+                 queue_length: QueueLength | None = None, **snapshot) -> None:
+        """``snapshot``: ``snapshot_s`` and ``clock`` of the :class:`DatabaseCollector`."""
         self.registry = CollectorRegistry(auto_describe=False)
         self.requests = Counter("transient_http_requests", "HTTP requests answered",
                                 ["method", "route", "status"], registry=self.registry)
         self.latency = Histogram("transient_http_request_duration_seconds",
                                  "time to answer an HTTP request", ["method", "route"],
                                  buckets=BUCKETS, registry=self.registry)
-        self.registry.register(DatabaseCollector(sessions, queue_length))
+        self.registry.register(DatabaseCollector(sessions, queue_length, **snapshot))
 
     def observe(self, method: str, route: str, status: int, seconds: float) -> None:
         method = method if method in METHODS else "other"

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Request
-from sqlalchemy import select
 
-from api import deps
+from api import deps, keys
 from api.db import ApiKey
 from api.errors import NotFound
 from api.keys import create_key
@@ -16,8 +15,7 @@ router = APIRouter(include_in_schema=False)
 
 
 def workspace_keys(db, workspace_id: str) -> list[ApiKey]:
-    return list(db.scalars(select(ApiKey).where(ApiKey.workspace_id == workspace_id)
-                           .order_by(ApiKey.created_at, ApiKey.prefix)))
+    return keys.workspace_keys(db, workspace_id)
 
 
 @router.get("/keys")
@@ -36,12 +34,6 @@ def create(request: Request, web: WebForm, db: deps.DbSession):
 @router.post("/keys/{prefix}/revoke")
 def revoke(prefix: str, web: WebForm, db: deps.DbSession):
     """Revoke one of the workspace's keys (revoking the signed-in one signs out)."""
-    from api.db.models import utcnow
-
-    row = db.scalar(select(ApiKey).where(ApiKey.workspace_id == web.workspace.id,
-                                         ApiKey.prefix == prefix))
-    if row is None:
+    if not keys.revoke_workspace_key(db, web.workspace.id, prefix):
         raise NotFound("no such key in this workspace")
-    if row.revoked_at is None:
-        row.revoked_at = utcnow()
     return see_other("/keys" if prefix != web.prefix else "/signin")

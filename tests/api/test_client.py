@@ -292,3 +292,18 @@ def test_viewer_samples_and_suggestions(served, trained):
             "full", 10, 50, recording.channels[:1])
         found = client.suggestions(recording.id, "other", limit=3)
         assert found.label == "other" and 1 <= len(found.suggestions) <= 3
+
+
+def test_keys_are_listed_created_and_revoked_through_the_client(served):
+    with Client(served.url, served.key) as client:
+        before = {k.prefix for k in client.list_keys()}
+        made = client.create_key()
+        assert made.key and made.key.startswith(f"tr_{made.prefix}_")
+        assert {k.prefix for k in client.list_keys()} == before | {made.prefix}
+        with Client(served.url, made.key) as other:
+            assert other.datasets() is not None
+            client.revoke_key(made.prefix)
+            with pytest.raises(ApiError) as denied:
+                other.datasets()
+        assert denied.value.status == 401
+        assert next(k for k in client.list_keys() if k.prefix == made.prefix).revoked_at

@@ -180,3 +180,63 @@ def test_cli_keys_create_refuses_a_bad_name(tmp_path, clean_env):
                        cwd=tmp_path)
     assert done.returncode == 2 and done.stdout == ""
     assert "invalid workspace name" in done.stderr and "Traceback" not in done.stderr
+
+
+# -- the key routes and commands -----------------------------------------------------------
+def test_key_routes_list_create_and_revoke_the_callers_keys_only(service):
+    _, client, a, b = service
+    listed = client.get("/v1/keys", headers=a)
+    assert listed.status_code == 200
+    assert [set(k) for k in listed.json()] == [{"prefix", "created_at", "revoked_at", "key"}]
+    assert listed.json()[0]["key"] is None and listed.json()[0]["revoked_at"] is None
+    created = client.post("/v1/keys", headers=a)
+    assert created.status_code == 201
+    new = created.json()
+    assert new["key"].startswith(f"tr_{new['prefix']}_")  # the whole key, this once
+    fresh = {"Authorization": f"Bearer {new['key']}"}
+    assert client.get("/v1/datasets", headers=fresh).status_code == 200
+    assert [k["prefix"] for k in client.get("/v1/keys", headers=fresh).json()][-1] \
+        == new["prefix"]
+    assert all(k["key"] is None for k in client.get("/v1/keys", headers=a).json())
+    # another workspace's key is not there for the caller
+    b_prefix = client.get("/v1/keys", headers=b).json()[0]["prefix"]
+    assert client.delete(f"/v1/keys/{b_prefix}", headers=a).status_code == 404
+    assert client.get("/v1/datasets", headers=b).status_code == 200
+    assert client.delete(f"/v1/keys/tr_{new['prefix']}", headers=a).status_code == 204
+    assert client.get("/v1/datasets", headers=fresh).status_code == 401
+    assert client.delete(f"/v1/keys/{new['prefix']}", headers=a).status_code == 204  # again
+    revoked = {k["prefix"]: k for k in client.get("/v1/keys", headers=a).json()}
+    assert revoked[new["prefix"]]["revoked_at"] is not None
+    assert client.get("/v1/keys").status_code == 401
+
+
+def keys_command(*args: str, env: dict, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([TRANSIENT, "keys", *args], env=env, cwd=cwd, capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_cli_keys_list_and_revoke(tmp_path, clean_env):
+    data = ["--data-dir", str(tmp_path / "data")]
+    url = f"sqlite:///{tmp_path}/data/transient.db"
+    first = keys_create("--workspace", "w", *data, env=clean_env, cwd=tmp_path).stdout.strip()
+    second = keys_create("--workspace", "w", *data, env=clean_env, cwd=tmp_path).stdout.strip()
+    keys_create("--workspace", "other", *data, env=clean_env, cwd=tmp_path)
+    listed = keys_command("list", "--workspace", "w", *data, env=clean_env, cwd=tmp_path)
+    assert listed.returncode == 0, listed.stderr
+    lines = listed.stdout.strip().splitlines()
+    assert [line.split("\t")[0] for line in lines] == [
+        "tr_" + first.split("_")[1], "tr_" + second.split("_")[1]]
+    assert all(line.endswith("\tactive") for line in lines)
+    assert first not in listed.stdout and second.split("_")[2] not in listed.stdout
+    revoked = keys_command("revoke", "tr_" + first.split("_")[1], "--workspace", "w", *data,
+                           env=clean_env, cwd=tmp_path)
+    assert revoked.returncode == 0, revoked.stderr
+    assert workspace_of(url, first) is None and workspace_of(url, second) == "w"
+    relisted = keys_command("list", "--workspace", "w", *data, env=clean_env, cwd=tmp_path)
+    assert not relisted.stdout.splitlines()[0].endswith("\tactive")
+    foreign = keys_command("revoke", second.split("_")[1], "--workspace", "other", *data,
+                           env=clean_env, cwd=tmp_path)
+    assert foreign.returncode != 0 and "has no key" in foreign.stderr
+    assert workspace_of(url, second) == "w"
+    missing = keys_command("list", "--workspace", "nobody", *data, env=clean_env, cwd=tmp_path)
+    assert missing.returncode != 0 and "no workspace" in missing.stderr

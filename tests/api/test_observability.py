@@ -225,3 +225,53 @@ def test_transient_serve_writes_json_lines_only_and_stops_on_sigterm(tmp_path):
     (probe,) = [line for line in lines if line.get("request_id") == "probe-1"]
     assert (probe["route"], probe["status"]) == ("/healthz", 200)
     assert any(m.startswith("stopped the supervisor and the local pool") for m in messages)
+
+
+def test_metrics_want_the_token_when_one_is_set(tmp_path):
+    from fastapi.testclient import TestClient
+
+    from api.app import create_app
+    from api.db.migrate import upgrade
+    from api.settings import ServiceSettings
+
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    upgrade(url)
+    token = "m" * 32
+    app = create_app(ServiceSettings(data_dir=tmp_path, database_url=url, metrics_token=token))
+    with TestClient(app) as client:
+        for header in (None, "Bearer wrong", f"Basic {token}", f"Bearer {token}x"):
+            refused = client.get("/metrics", headers={"Authorization": header} if header
+                                 else {})
+            assert refused.status_code == 401
+            assert refused.headers["content-type"].startswith("application/problem+json")
+        assert client.get("/metrics", headers={"Authorization": f"Bearer {token}"}
+                          ).status_code == 200
+    app.state.engine.dispose()
+
+
+def test_the_database_series_are_a_snapshot_refreshed_after_its_window(sessions):
+    from api.db import Dataset, Job, Workspace, transaction
+    from api.observability.metrics import DatabaseCollector
+
+    now = [0.0]
+    collector = DatabaseCollector(sessions, snapshot_s=5.0, clock=lambda: now[0])
+
+    def queued() -> float:
+        family = next(f for f in collector.collect() if f.name == "transient_jobs")
+        return next(s.value for s in family.samples if s.labels["status"] == "queued")
+
+    before = queued()
+    with transaction(sessions) as s:
+        ws = Workspace(name=f"metrics-{uuid.uuid4().hex[:8]}")
+        s.add(ws)
+        s.flush()
+        dataset = Dataset(workspace_id=ws.id, name="d")
+        s.add(dataset)
+        s.flush()
+        s.add(Job(workspace_id=ws.id, dataset_id=dataset.id, model_name="m", spec={},
+                  stage="channels", stage_count=6, prepared_sha256="0" * 64,
+                  samples_sha256="0" * 64, recordings=[]))
+    now[0] = 4.9
+    assert queued() == before  # answered from the snapshot: no query
+    now[0] = 5.0
+    assert queued() == before + 1
