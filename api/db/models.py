@@ -87,6 +87,9 @@ class Workspace(Base):
     #: service must sign with it; shown to the user once, when made (api/webhooks)
     webhook_secret: Mapped[str | None] = mapped_column(String(100), default=None)
     webhook_secret_created_at: Mapped[datetime | None] = mapped_column(default=None)
+    #: when a unit of the workspace's jobs was last claimed: claims go to the workspace
+    #: that waited longest (``api.jobs.lifecycle.claim``), round-robin across workspaces
+    last_claim_at: Mapped[datetime | None] = mapped_column(default=None)
 
     api_keys: Mapped[list[ApiKey]] = relationship(
         back_populates="workspace", cascade="all, delete-orphan", passive_deletes=True)

@@ -54,8 +54,10 @@ def _claimable(now: datetime):
 
 def claim(session: Session, *, worker: str, lease_s: float, max_deliveries: int,
           unit_id: str | None = None) -> Claim | None:
-    """Claim ``unit_id`` (a broker's hint) or else the next claimable unit of the oldest
-    running job; None if there is nothing to run (or the unit is held, done or cancelled)."""
+    """Claim ``unit_id`` (a broker's hint) or else the next claimable unit, fairly: of the
+    workspace whose units were claimed least recently (round-robin across workspaces, so
+    one workspace's queue cannot hold every worker), then of its oldest running job; None
+    if there is nothing to run (or the unit is held, done or cancelled)."""
     now = utcnow()
     # a hinted unit waits for a lock held by a short sweep instead of skipping it (the hint
     # would be lost); a free claim skips units other claimers hold
@@ -65,7 +67,9 @@ def claim(session: Session, *, worker: str, lease_s: float, max_deliveries: int,
     if unit_id is not None:
         query = query.where(JobUnit.id == unit_id)
     else:
-        query = query.order_by(Job.created_at, Job.id, JobUnit.seq).limit(1)
+        query = (query.join(Workspace, Workspace.id == Job.workspace_id)
+                 .order_by(Workspace.last_claim_at.is_not(None), Workspace.last_claim_at,
+                           Job.created_at, Job.id, JobUnit.seq).limit(1))
     unit = session.scalars(query).first()
     if unit is None:
         return None
@@ -81,6 +85,8 @@ def claim(session: Session, *, worker: str, lease_s: float, max_deliveries: int,
     unit.deliveries += 1
     unit.lease_until = now + timedelta(seconds=lease_s)
     unit.started_at = now
+    session.execute(update(Workspace).where(Workspace.id == job.workspace_id)
+                    .values(last_claim_at=now))
     session.flush()
     return Claim(unit.id, job.id, unit.token, unit.stage, unit.key, unit.task, job.spec,
                  job.prepared_sha256, unit.deliveries)

@@ -256,3 +256,21 @@ def test_an_alias_version_beyond_the_stored_integers_is_422(small):
 def test_strict_json_keeps_what_json_allows():
     assert strict_json('{"a": [1, -2.5e3, 9223372036854775807, null, "NaN"]}') == {
         "a": [1, -2500.0, 2**63 - 1, None, "NaN"]}
+
+
+# -- fair claims -------------------------------------------------------------------------
+def test_claims_go_round_robin_across_workspaces(database_url, tmp_path, snap_folder):
+    from tests.api.test_jobs import unit_runner
+
+    with running_service(database_url, tmp_path, max_running_jobs=5) as (app, client, a, b):
+        ds_a, ds_b = import_folder(client, a, snap_folder), import_folder(client, b, snap_folder)
+        # A floods first: three jobs, all older than B's one
+        a_jobs = {submit(client, a, ds_a).json()["id"] for _ in range(3)}
+        b_job = submit(client, b, ds_b).json()["id"]
+        with unit_runner(app.state.settings) as runner:
+            claimed = [runner.claim().job_id for _ in range(6)]
+        owners = ["a" if job in a_jobs else "b" for job in claimed]
+        assert owners == ["a", "b", "a", "b", "a", "b"], owners
+        assert {j for j in claimed if j not in a_jobs} == {b_job}
+        # within a workspace its oldest running job comes first
+        assert len({j for j in claimed if j in a_jobs}) == 1
