@@ -6,7 +6,7 @@ cannot see:
 - every error status (4xx/5xx) of every operation answers the ``Problem`` component
   (RFC 9457, ``application/problem+json``), FastAPI's own 422 ``HTTPValidationError``
   included (the app renders validation errors as problems too), and an authenticated
-  operation lists 401;
+  operation lists 401 and 429 (the rate limit of its key, ``api.limits``);
 - a success body declared by its media type alone (a zip, a PNG, HTML) is typed as a
   file or text;
 - the upload routes parse their multipart body themselves (``api.uploads.multipart``,
@@ -178,7 +178,9 @@ EXAMPLES: dict[int, dict[str, Any]] = {
     422: {"title": "Unprocessable content", "detail": "part03_rec2.csv, row 7, column Fz: "
                                                       "'abc' is not a number",
           "file": "part03_rec2.csv", "row": 7, "column": "Fz"},
-    429: {"title": "Too many requests", "detail": "slow down"},
+    429: {"title": "Too many requests", "detail": "too many requests with this key: at most "
+          "50 a second (bursts of 500; TRANSIENT_RATE_LIMIT_PER_S)", "retry_after": 1,
+          "limit": "rate_limit_per_s"},
     503: {"title": "Service unavailable", "detail": "not ready: the database is away"},
 }
 
@@ -211,6 +213,7 @@ def _complete_operation(operation: dict[str, Any]) -> None:
     responses = operation.setdefault("responses", {})
     if operation.get("security"):
         responses.setdefault("401", {})
+        responses.setdefault("429", {})
     for code in list(responses):
         if code.isdigit() and int(code) >= 400:
             responses[code] = _problem_response(int(code), responses[code])
