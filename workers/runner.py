@@ -20,6 +20,7 @@ Log lines written while a unit runs carry its ``job_id`` and ``unit_id``.
 from __future__ import annotations
 
 import contextvars
+import ctypes
 import logging
 import os
 import signal
@@ -29,7 +30,7 @@ import time
 import traceback
 from collections.abc import Callable
 
-from api.db import in_transaction, make_engine, make_sessionmaker, retrying
+from api.db import in_transaction, make_engine, make_sessionmaker, read_only, retrying
 from api.jobs import lifecycle
 from api.jobs.prepared import PreparedCache
 from api.jobs.reducer import advance
@@ -44,6 +45,19 @@ log = logging.getLogger("transient.worker")
 AfterAdvance = Callable[[str, str], None]
 #: a unit interrupted after this share of the hard time limit was stopped by the limit
 TIME_LIMIT_SHARE = 0.9
+
+
+#: seconds between two checks of a running unit's job: a cancel or delete stops it
+#: within about this long (plus the C call in progress: numpy and scikit-learn calls are
+#: not interrupted, the Python loops around them over seeds and mining iterations are)
+STOP_CHECK_S = 1.0
+
+
+class JobStopped(BaseException):
+    """Raised into a running unit by its :class:`Heartbeat` when the unit's job is no
+    longer running (cancelled, deleted, failed) or the claim is lost: the unit stops, and
+    its worker takes the next one. A BaseException, so that no ``except Exception`` in the
+    unit's own code swallows it."""
 
 
 class Interrupted(SystemExit):
@@ -80,35 +94,66 @@ def bookkeeping_engine(url: str):
 
 
 class Heartbeat:
-    """Renews a claim's lease every ``lease_s / 3`` while the unit runs. (A lost lease or a
-    stopped job is only logged: the unit is short, and its record is valid either way.)"""
+    """Renews a claim's lease every ``lease_s / 3`` while the unit runs, and every
+    :data:`STOP_CHECK_S` reads its job's status: once the job is no longer running (or the
+    lease is lost), :class:`JobStopped` is raised into the thread running the unit, so a
+    cancel or delete frees the worker within seconds in either executor."""
 
     def __init__(self, runner: UnitRunner, claim: lifecycle.Claim) -> None:
         self.runner, self.claim = runner, claim
         self._stop = threading.Event()
+        self._unit_thread = threading.get_ident()
+        self._interrupting = threading.Lock()
+        self._ended = False
         # in the unit's context, so that its log lines carry the job and unit ids
         self._thread = threading.Thread(target=contextvars.copy_context().run,
                                         args=(self._beat,), daemon=True, name="heartbeat")
 
     def _beat(self) -> None:
         lease_s = self.runner.settings.lease_s
-        while not self._stop.wait(lease_s / 3):
-            try:
-                held = in_transaction(self.runner.sessions,
-                                      lambda s: lifecycle.renew(s, self.claim, lease_s),
-                                      attempts=3)
-            except Exception as exc:  # the lease may lapse; the unit is then run again
-                log.warning("lease renewal of %s failed: %s", self.claim.unit_id, exc)
-                continue
-            if not held:
-                log.info("unit %s: lease lost or job stopped", self.claim.unit_id)
+        renew_at = time.monotonic() + lease_s / 3
+        while not self._stop.wait(min(STOP_CHECK_S, lease_s / 3)):
+            if time.monotonic() >= renew_at:
+                renew_at += lease_s / 3
+                held = self._renew(lease_s)
+            else:
+                held = self._job_running()
+            if held is False:
+                log.info("unit %s: its job stopped or its lease was lost; stopping it",
+                         self.claim.unit_id)
+                self._interrupt()
                 return
+
+    def _renew(self, lease_s: float) -> bool | None:
+        try:
+            return in_transaction(self.runner.sessions,
+                                  lambda s: lifecycle.renew(s, self.claim, lease_s),
+                                  attempts=3)
+        except Exception as exc:  # the lease may lapse; the unit is then run again
+            log.warning("lease renewal of %s failed: %s", self.claim.unit_id, exc)
+            return None
+
+    def _job_running(self) -> bool | None:
+        try:
+            with read_only(self.runner.sessions) as s:
+                return lifecycle.job_running(s, self.claim.job_id)
+        except Exception:  # unknown: the next renewal tells
+            return None
+
+    def _interrupt(self) -> None:
+        """Raise :class:`JobStopped` in the unit's thread, unless the unit has ended."""
+        with self._interrupting:
+            if not self._ended:
+                ctypes.pythonapi.PyThreadState_SetAsyncExc(
+                    ctypes.c_ulong(self._unit_thread), ctypes.py_object(JobStopped))
 
     def __enter__(self) -> Heartbeat:
         self._thread.start()
         return self
 
     def __exit__(self, *exc: object) -> None:
+        with self._interrupting:
+            self._ended = True
         self._stop.set()
         self._thread.join()
 
@@ -126,6 +171,8 @@ class UnitRunner:
         self.store = ArtifactStore(settings.effective_artifacts_dir)
         self.cache = PreparedCache(self.store)
         self.units_run = 0
+        #: units stopped because their job stopped while they ran (``JobStopped``)
+        self.units_stopped = 0
         #: set by :meth:`request_stop`: claim nothing more
         self.stopping = False
         self._running: lifecycle.Claim | None = None  # a unit that an interrupt may stop
@@ -163,6 +210,16 @@ class UnitRunner:
                 record = run_unit(JobSpec.from_dict(claim.spec), data,
                                   Unit.from_dict(claim.unit))
             self._running = None
+        except JobStopped:
+            self._running = None
+            self.units_stopped += 1
+            log.info("unit %s:%s stopped after %.2f s: its job is no longer running",
+                     claim.stage, claim.key, time.perf_counter() - start)
+            try:  # pending again (its job ended: never claimed); else its lease expires
+                in_transaction(self.sessions, lambda s: lifecycle.release(s, claim))
+            except Exception as exc:
+                log.warning("unit %s:%s not handed back: %s", claim.stage, claim.key, exc)
+            return
         except Exception as exc:
             self._running = None
             reason = (f"unit {claim.stage}:{claim.key} raised {type(exc).__name__}: {exc}\n"

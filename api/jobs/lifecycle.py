@@ -102,6 +102,11 @@ def renew(session: Session, claim: Claim, lease_s: float) -> bool:
     return bool(held) and status == "running"
 
 
+def job_running(session: Session, job_id: str) -> bool:
+    """Whether the job is still running (a deleted job is not)."""
+    return session.scalar(select(Job.status).where(Job.id == job_id)) == "running"
+
+
 def record(session: Session, claim: Claim, result: dict[str, Any], seconds: float) -> int:
     """Store the unit's record unless it already has one (records are deterministic, so a
     second run's record is the same). Returns how many units of its stage are still

@@ -274,3 +274,36 @@ def test_claims_go_round_robin_across_workspaces(database_url, tmp_path, snap_fo
         assert {j for j in claimed if j not in a_jobs} == {b_job}
         # within a workspace its oldest running job comes first
         assert len({j for j in claimed if j in a_jobs}) == 1
+
+
+# -- cancel stops running units ------------------------------------------------------------
+def test_a_cancel_stops_the_running_unit_and_frees_its_worker(tmp_path, snap_folder):
+    import threading
+
+    from tests.api.test_jobs import unit_runner
+
+    with running_service(f"sqlite:///{tmp_path / 'db.sqlite'}", tmp_path) as (
+            app, client, a, _):
+        ds = import_folder(client, a, snap_folder)
+        # one unit of this job runs for minutes: 100 seeds × 100 mining iterations
+        job = submit(client, a, ds, settings={"seeds": 100, "mining_iterations": 100,
+                                              "background_per_recording": 200}).json()
+        with unit_runner(app.state.settings) as runner:
+            started = threading.Event()
+            claim_of = runner.claim
+
+            def claim(unit_id=None):
+                found = claim_of(unit_id)
+                started.set()
+                return found
+
+            runner.claim = claim
+            worker = threading.Thread(target=runner.execute)
+            worker.start()
+            started.wait()
+            assert client.post(f"/v1/jobs/{job['id']}/cancel", headers=a).status_code == 200
+            worker.join()
+            assert (runner.units_stopped, runner.units_run) == (1, 0)
+        with app.state.engine.connect() as c:
+            statuses = set(c.scalars(select(JobUnit.status).where(JobUnit.job_id == job["id"])))
+        assert statuses == {"pending"}  # handed back, never recorded; the job is cancelled
