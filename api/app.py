@@ -13,11 +13,12 @@ from starlette.exceptions import HTTPException
 from api import apidocs, openapi
 from api.db import make_engine, make_sessionmaker
 from api.errors import PROBLEM_JSON, Problem
-from api.limits import JsonGuard, RateLimiter
+from api.limits import RateLimiter
 from api.observability.metrics import Metrics
 from api.observability.middleware import RequestMiddleware
 from api.settings import ServiceSettings
 from api.storage import ArtifactStore
+from api.strict_json import JsonGuard
 from api.uploads.body_limit import BodyLimit
 
 

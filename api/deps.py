@@ -46,7 +46,7 @@ def workspace(request: Request, db: DbSession,
 
     Without an ``Authorization`` header the web app's session cookie counts too (its
     state-changing requests must carry the CSRF token: ``api.web.security``)."""
-    from api.keys import verify
+    from api.keys import parse_key, verify
 
     header = request.headers.get("authorization")
     if header is None and request.app.state.web_secret is not None:
@@ -61,7 +61,8 @@ def workspace(request: Request, db: DbSession,
     found = verify(db, bearer.credentials.strip()) if bearer is not None else None
     if found is None:
         raise Unauthorized("a valid API key is required: Authorization: Bearer <key>")
-    check_rate(request.app.state.rate_limiter, bearer.credentials.strip())
+    # the bucket is the key's public prefix: no secret is kept in memory
+    check_rate(request.app.state.rate_limiter, parse_key(bearer.credentials.strip()) or "")
     return found
 
 

@@ -12,7 +12,8 @@ import pytest
 from sqlalchemy import func, select
 
 from api.db import Job, JobUnit
-from api.limits import RateLimiter, strict_json
+from api.limits import RateLimiter
+from api.strict_json import strict_json
 from tests.api.helpers import counts, csv_bytes, upload
 from tests.api.test_jobs import import_folder, is_problem, running_service, snap_folder, submit
 
