@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 from api.errors import Unprocessable
+from api.uploads.body_limit import STREAMED
 
 #: nesting depth of a JSON body (objects and arrays); the deepest API body nests 3 levels
 MAX_JSON_DEPTH = 32
@@ -69,13 +70,15 @@ def strict_json(text: str | bytes):
 class JsonGuard:
     """ASGI middleware: a JSON request body is checked with :func:`strict_json` before
     any route sees it; a refused one answers 422 problem+json naming ``body``. Bodies are
-    already capped (``api.uploads.body_limit``); malformed JSON is left to the route."""
+    already capped (``api.uploads.body_limit``), and the streamed upload routes are left
+    alone; malformed JSON is left to the route."""
 
     def __init__(self, app) -> None:
         self.app = app
 
     async def __call__(self, scope, receive, send) -> None:
-        if scope["type"] != "http" or not _is_json(scope):
+        # streamed upload routes are not capped by BodyLimit, and answer 415 to JSON
+        if scope["type"] != "http" or not _is_json(scope) or STREAMED.match(scope["path"]):
             await self.app(scope, receive, send)
             return
         messages, body = [], b""
