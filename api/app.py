@@ -16,18 +16,11 @@ from api.errors import PROBLEM_JSON, Problem
 from api.limits import RateLimiter
 from api.observability.metrics import Metrics
 from api.observability.middleware import RequestMiddleware
+from api.problems import problem_response
 from api.settings import ServiceSettings
 from api.storage import ArtifactStore
 from api.strict_json import JsonGuard
 from api.uploads.body_limit import BodyLimit
-
-
-def problem_response(problem: Problem) -> JSONResponse:
-    headers = {"WWW-Authenticate": "Bearer"} if problem.status == 401 else {}
-    if "retry_after" in problem.extra:  # 429 of the limits (api/limits.py)
-        headers["Retry-After"] = str(problem.extra["retry_after"])
-    return JSONResponse(problem.body(), status_code=problem.status, media_type=PROBLEM_JSON,
-                        headers=headers or None)
 
 
 def check_metrics_token(token: str | None, header: str | None) -> None:

@@ -92,7 +92,7 @@ class JsonGuard:
                 break
         refusal = _refusal(body)
         if refusal is not None:
-            from api.app import problem_response
+            from api.problems import problem_response
 
             await problem_response(Unprocessable(refusal, field="body"))(scope, receive, send)
             return

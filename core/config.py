@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
-from .recordings import Dataset
+from .recordings import Dataset, Recording
 
 REPLAY_MODES = ("first", "continuous")
 
@@ -50,15 +51,22 @@ def finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
+MAX_ARMING_S = 60.0
+
+
 @dataclass(frozen=True)
 class Settings:
     """Every knob of training and evaluation; defaults as in SPEC §3 and S.
 
     ``offset`` and ``replay`` may be ``"auto"``: :meth:`resolve` turns them into
-    ``baseline``/``first`` when every recording holds exactly one event of the label (one
-    guarded motion each) and into ``window``/``continuous`` otherwise (long logs).
+    ``baseline``/``first`` when every recording that holds the label holds exactly one
+    event of it (one guarded motion each) and into ``window``/``continuous`` otherwise
+    (long logs). ``test_fraction`` of the groups (at least one, when there are ≥ 4) is held
+    out as the test set, ``validation_fraction`` of the others validates.
     ``max_delay`` (samples) widens a stream-replay hit interval after the event;
     ``refractory`` (samples, continuous replay) defaults to the window length;
+    ``arming_s`` (seconds, 0 to 60): no detection counts before that time from the start of
+    a recording (or a :meth:`~core.runtime.Detector.reset`), in the replay and the runtime;
     ``threshold_horizon_s`` bounds how late the threshold baseline may fire after an event.
     """
 
@@ -69,11 +77,13 @@ class Settings:
     mining_iterations: int = 10
     seeds: int = 10
     validation_fraction: float = 0.5
+    test_fraction: float = 0.25
     offset: str = "auto"
     baseline_samples: int = 25
     replay: str = "auto"
     max_delay: int = 25
     refractory: int | None = None
+    arming_s: float = 0.0
     threshold_horizon_s: float = 1.0
     decision_threshold: float = 0.0
 
@@ -90,6 +100,7 @@ class Settings:
              f"mining_iterations must be in 1..{MAX_MINING_ITERATIONS}"),
             (1 <= self.seeds <= MAX_SEEDS, f"seeds must be in 1..{MAX_SEEDS}"),
             (0 < self.validation_fraction < 1, "validation_fraction must be in (0, 1)"),
+            (0 <= self.test_fraction < 1, "test_fraction must be in [0, 1)"),
             (self.offset in ("auto", "baseline", "window"), "offset must be auto|baseline|window"),
             (1 <= self.baseline_samples <= MAX_SAMPLES_SETTING,
              f"baseline_samples must be in 1..{MAX_SAMPLES_SETTING}"),
@@ -101,14 +112,22 @@ class Settings:
             (finite(self.threshold_horizon_s) and 0 < self.threshold_horizon_s <= MAX_HORIZON_S,
              f"threshold_horizon_s must be in (0, {MAX_HORIZON_S:g}]"),
             (finite(self.decision_threshold), "decision_threshold must be a finite number"),
+            (finite(self.arming_s) and 0 <= self.arming_s <= MAX_ARMING_S,
+             f"arming_s must be in [0, {MAX_ARMING_S:g}]"),
         ]
         for ok, message in checks:
             if not ok:
                 raise ValueError(message)
 
-    def resolve(self, dataset: Dataset, label: str) -> Settings:
-        """Settings with ``auto`` modes decided from the dataset (SPEC §3 defaults)."""
-        single = all(len(r.event_indices(label)) == 1 for r in dataset.recordings)
+    def resolve(self, recordings: Dataset | Iterable[Recording], label: str) -> Settings:
+        """Settings with ``auto`` modes decided from the recordings (SPEC §3 defaults).
+
+        Only the recordings that hold the label decide: one without any event of it (a
+        stretch of background, which S recommends adding) does not turn a set of guarded
+        motions into a "long log".
+        """
+        counts = [len(r.event_indices(label)) for r in recordings]
+        single = all(c == 1 for c in counts if c > 0)
         return replace(
             self,
             offset=("baseline" if single else "window") if self.offset == "auto" else self.offset,

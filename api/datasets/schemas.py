@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 from datetime import datetime
+from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field
+
+#: A JSON scalar kept as an attribute (string, number, boolean or null).
+Scalar = str | int | float | bool | None
 
 
 class DatasetCreate(BaseModel):
@@ -18,6 +22,14 @@ class DatasetCreate(BaseModel):
     sample_rate_hz: float | None = Field(default=None, ge=1e-3, le=1e9)
 
 
+class DatasetCounts(BaseModel):
+    """What a dataset holds: recordings, distinct groups, events per label."""
+
+    recordings: int = 0
+    groups: int = 0
+    events: dict[str, int] = Field(default_factory=dict)
+
+
 class DatasetOut(BaseModel):
     model_config = ConfigDict(from_attributes=True)
 
@@ -26,27 +38,28 @@ class DatasetOut(BaseModel):
     channels: list[str] | None
     sample_rate_hz: float | None
     created_at: datetime
+    counts: DatasetCounts = Field(default_factory=lambda: DatasetCounts())
 
 
 class Event(BaseModel):
+    """A stored event: its label, sample index and attributes (left out when none)."""
+
     label: str = Field(min_length=1, max_length=100)
     index: int = Field(ge=0)
+    attributes: dict[str, Scalar] = Field(default_factory=dict, exclude_if=lambda v: not v)
 
 
 class EventIn(BaseModel):
-    """An event by sample ``index`` or by time ``t`` in seconds from the first sample."""
+    """An event by sample ``index``, time ``t`` in seconds from the first sample, or both
+    (within half a sample of each other); other keys are kept as its attributes."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="allow", json_schema_extra={
+        "examples": [{"label": "snap", "index": 612, "t": 2.448, "symbol": "N"}]})
 
     label: str = Field(min_length=1, max_length=100)
-    index: int | None = Field(default=None, ge=0)
-    t: float | None = Field(default=None, ge=0, le=1e9)  # seconds (over 30 years)
-
-    @model_validator(mode="after")
-    def _one_position(self) -> EventIn:
-        if (self.index is None) == (self.t is None):
-            raise ValueError("an event gives exactly one of index and t")
-        return self
+    index: int | None = None
+    # seconds: from the first sample, or on the file's own clock (epoch stamps of ROS bags)
+    t: float | None = Field(default=None, le=1e10)
 
 
 class RecordingOut(BaseModel):
@@ -67,14 +80,22 @@ class RecordingOut(BaseModel):
     sha256: str
     format: str
     original_name: str | None
+    attributes: dict[str, Scalar] = Field(default_factory=dict)
     created_at: datetime
 
 
 class RecordingPatch(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """New labels, checked exactly as on upload (the events and attributes are read by
+    the same parser as labels.json)."""
 
-    group: str | None = Field(default=None, min_length=1, max_length=200)
-    events: list[EventIn] | None = None
+    model_config = ConfigDict(extra="forbid", json_schema_extra={
+        "examples": [{"group": "part03", "events": [{"label": "snap", "t": 2.448}],
+                      "attributes": {"operator": "anna"}}]})
+
+    group: str | None = None
+    events: list[dict[str, Any]] | None = Field(
+        default=None, description="events as in labels.json (see EventIn)")
+    attributes: dict[str, Any] | None = None
 
 
 class ImportOut(BaseModel):

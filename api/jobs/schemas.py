@@ -7,7 +7,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-MODEL_NAME = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$"
+from api.models.schemas import MODEL_NAME
 
 
 class JobCreate(BaseModel):
@@ -68,7 +68,7 @@ class Timings(BaseModel):
 
 class JobOut(BaseModel):
     id: str
-    dataset_id: str
+    dataset_id: str | None = Field(description="None once the dataset was deleted")
     model_name: str
     status: Literal["queued", "running", "succeeded", "failed", "cancelled"]
     spec: dict[str, Any]

@@ -10,11 +10,10 @@ from starlette.concurrency import run_in_threadpool
 
 from api import deps
 from api.datasets.router import PROBLEM, uploaded_form
-from api.jobs.schemas import MODEL_NAME
 from api.openapi import binary, multipart_body
 
 from . import repository, service
-from .schemas import ALIAS, AliasOut, AliasSet, DetectOut, ModelOut, VersionOut
+from .schemas import ALIAS, MODEL_NAME, AliasOut, AliasSet, DetectOut, ModelOut, VersionOut
 
 router = APIRouter(prefix="/v1", tags=["models"])
 ERRORS = {400: PROBLEM, 401: PROBLEM, 404: PROBLEM, 413: PROBLEM, 422: PROBLEM}
@@ -69,6 +68,25 @@ def put_alias(name: ModelName, alias: Annotated[str, Path(pattern=ALIAS)], body:
               ws: deps.CurrentWorkspace, db: deps.DbSession):
     """Point ``alias`` (e.g. ``production``) at a version; it may move later."""
     return service.set_alias(db, repository.model(db, ws.id, name), alias, body.version)
+
+
+@router.delete("/models/{name}/aliases/{alias}", status_code=204,
+               responses={**ERRORS, 409: PROBLEM})
+def delete_alias(name: ModelName, alias: Annotated[str, Path(pattern=ALIAS)],
+                 ws: deps.CurrentWorkspace, db: deps.DbSession):
+    """Delete the alias (its version stays)."""
+    service.delete_alias(db, repository.model(db, ws.id, name), alias)
+    return Response(status_code=204)
+
+
+@router.delete("/models/{name}/versions/{version}", status_code=204,
+               responses={**ERRORS, 409: PROBLEM})
+def delete_version(name: ModelName, version: str, ws: deps.CurrentWorkspace,
+                   db: deps.DbSession):
+    """Delete a version (409 while an alias points at it)."""
+    model = repository.model(db, ws.id, name)
+    service.delete_version(db, model, repository.version(db, model, version))
+    return Response(status_code=204)
 
 
 @router.post("/models/{name}/versions/{version}/detect", response_model=DetectOut,
