@@ -13,17 +13,27 @@ from starlette.exceptions import HTTPException
 from api import apidocs, openapi
 from api.db import make_engine, make_sessionmaker
 from api.errors import PROBLEM_JSON, Problem
+from api.limits import RateLimiter
 from api.observability.metrics import Metrics
 from api.observability.middleware import RequestMiddleware
+from api.problems import problem_response
 from api.settings import ServiceSettings
 from api.storage import ArtifactStore
+from api.strict_json import JsonGuard
 from api.uploads.body_limit import BodyLimit
 
 
-def problem_response(problem: Problem) -> JSONResponse:
-    headers = {"WWW-Authenticate": "Bearer"} if problem.status == 401 else None
-    return JSONResponse(problem.body(), status_code=problem.status, media_type=PROBLEM_JSON,
-                        headers=headers)
+def check_metrics_token(token: str | None, header: str | None) -> None:
+    """401 unless ``header`` is ``Bearer <token>`` (no check when no token is set)."""
+    import hmac
+
+    if token is None:
+        return
+    scheme, _, given = (header or "").partition(" ")
+    if scheme.lower() != "bearer" or not hmac.compare_digest(given.strip().encode(),
+                                                             token.encode()):
+        raise Problem("/metrics wants Authorization: Bearer <TRANSIENT_METRICS_TOKEN>",
+                      status=401, title="Unauthorized")
 
 
 def _validation_detail(exc: RequestValidationError) -> Problem:
@@ -47,6 +57,7 @@ def create_app(settings: ServiceSettings | None = None, job_events=None,
     imports the workers)."""
     from api.datasets.router import router as datasets
     from api.jobs.router import router as jobs
+    from api.keys_router import router as keys
     from api.models.router import router as models
     from api.web import install as install_web
     from api.web import page_problem
@@ -65,6 +76,8 @@ def create_app(settings: ServiceSettings | None = None, job_events=None,
     app.state.job_events = job_events
     app.state.web_secret = None  # set by the web app (api.web.install)
     app.state.metrics = Metrics(app.state.sessions, queue_length)
+    app.state.rate_limiter = RateLimiter(settings.rate_limit_per_s, settings.rate_limit_burst)
+    app.add_middleware(JsonGuard)
     app.add_middleware(BodyLimit, max_bytes=settings.max_json_bytes)
     app.add_middleware(RequestMiddleware, metrics=app.state.metrics)
 
@@ -102,9 +115,12 @@ def create_app(settings: ServiceSettings | None = None, job_events=None,
 
     @app.get("/metrics", tags=["health"], response_class=Response,
              responses={200: {"content": {"text/plain": {}}}})
-    def metrics() -> Response:
+    def metrics(request: Request) -> Response:
         """Prometheus metrics: HTTP requests and latency; jobs, units and queue depth from
-        the database. Unauthenticated like /healthz: do not expose it publicly."""
+        the database (a snapshot at most 5 s old). With TRANSIENT_METRICS_TOKEN set it
+        wants ``Authorization: Bearer <token>``; without, it is open like /healthz: do not
+        expose it publicly then."""
+        check_metrics_token(settings.metrics_token, request.headers.get("authorization"))
         body, content_type = app.state.metrics.render()
         return Response(body, media_type=content_type)
 
@@ -112,6 +128,7 @@ def create_app(settings: ServiceSettings | None = None, job_events=None,
     app.include_router(jobs)
     app.include_router(models)
     app.include_router(webhooks)
+    app.include_router(keys)
     openapi.install(app)
     apidocs.install(app)
     install_web(app)

@@ -12,6 +12,7 @@ from sqlalchemy.orm import Session
 
 from api.db import Workspace
 from api.errors import Unauthorized
+from api.limits import check_rate
 from api.openapi import BEARER
 from api.storage import ArtifactStore
 
@@ -45,7 +46,7 @@ def workspace(request: Request, db: DbSession,
 
     Without an ``Authorization`` header the web app's session cookie counts too (its
     state-changing requests must carry the CSRF token: ``api.signin``)."""
-    from api.keys import verify
+    from api.keys import parse_key, verify
 
     header = request.headers.get("authorization")
     if header is None and request.app.state.web_secret is not None:
@@ -55,10 +56,13 @@ def workspace(request: Request, db: DbSession,
         if web is not None:
             if request.method in signin.UNSAFE_METHODS:
                 signin.check_csrf(web, request.headers.get(signin.CSRF_HEADER))
+            check_rate(request.app.state.rate_limiter, web.workspace.id)
             return web.workspace
     found = verify(db, bearer.credentials.strip()) if bearer is not None else None
     if found is None:
         raise Unauthorized("a valid API key is required: Authorization: Bearer <key>")
+    # the bucket is the key's public prefix: no secret is kept in memory
+    check_rate(request.app.state.rate_limiter, parse_key(bearer.credentials.strip()) or "")
     return found
 
 

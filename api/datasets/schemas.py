@@ -18,7 +18,8 @@ class DatasetCreate(BaseModel):
 
     name: str = Field(min_length=1, max_length=200)
     channels: list[str] | None = Field(default=None, min_length=1)
-    sample_rate_hz: float | None = Field(default=None, gt=0)
+    # a rate outside this range is a unit mistake (and 5e-324 Hz breaks every plot)
+    sample_rate_hz: float | None = Field(default=None, ge=1e-3, le=1e9)
 
 
 class DatasetCounts(BaseModel):
@@ -55,9 +56,10 @@ class EventIn(BaseModel):
     model_config = ConfigDict(extra="allow", json_schema_extra={
         "examples": [{"label": "snap", "index": 612, "t": 2.448, "symbol": "N"}]})
 
-    label: str
+    label: str = Field(min_length=1, max_length=100)
     index: int | None = None
-    t: float | None = None
+    # seconds: from the first sample, or on the file's own clock (epoch stamps of ROS bags)
+    t: float | None = Field(default=None, le=1e10)
 
 
 class RecordingOut(BaseModel):

@@ -17,6 +17,7 @@ from pathlib import PurePosixPath
 import numpy as np
 from sqlalchemy.orm import Session
 
+from api import limits
 from api.db import Dataset, Recording
 from api.errors import Conflict, Unprocessable, UnsupportedMediaType
 from api.storage import ArtifactStore, Blob
@@ -284,6 +285,7 @@ def import_archive(session: Session, store: ArtifactStore, dataset: Dataset,
     existing_rows = {}
     for file, raw, rec, _ in listed:
         check_against(dataset, rec, file)
+        limits.check_recording(settings, rec, file)
         sha = hashlib.sha256(raw).hexdigest()
         existing = repository.recording_with_content(session, dataset.id, sha)
         if existing is not None:
