@@ -110,7 +110,8 @@ def snap():
 def test_trained_detectors_score_and_detect_like_the_runtime(snap, kind, offset):
     params = {"dual_svm": {"length_scale": 60.0}, "rnn": {"max_epochs": 40, "hidden_size": 4}}
     config = DetectorConfig(kind, ("Fz", "Tx"), npre=8, npost=2, params=params.get(kind, {}))
-    settings = Settings(mining_iterations=1, offset=offset, test_fraction=0.0)  # as trained before the split
+    # as trained before the split (with a test group, boost was left with tied scores)
+    settings = Settings(mining_iterations=1, offset=offset, test_fraction=0.0)
     det = fit_detector(snap, "snap", config, settings, seed=0).detector
     sess = session(det)
     for rec in snap.recordings:
