@@ -6,22 +6,27 @@ Both SVMs solve the soft-margin problem with per-sample box bounds C_i = P·c_i:
     dual   (S eq. 7):  max Σ a_i − ½ Σ_ij a_i a_j y_i y_j k(x_i, x_j)
                        s.t. 0 ≤ a_i ≤ P·c_i, Σ a_i y_i = 0
 
-with the bias b unregularised. Two interchangeable solvers:
+with the bias b unregularised. Interchangeable solvers:
 
-* ``"fast"``: libsvm through :class:`sklearn.svm.SVC` with ``C=P`` and
-  ``sample_weight=c`` (libsvm's bound is C·sample_weight_i = P·c_i, and it leaves b out of
-  the regulariser, so it solves exactly eqs. 6/7; liblinear regularises b and does not);
+* libsvm through :class:`sklearn.svm.SVC` with ``C=P`` and ``sample_weight=c`` (libsvm's
+  bound is C·sample_weight_i = P·c_i, and it leaves b out of the regulariser, so it solves
+  exactly eqs. 6/7; liblinear regularises b and does not): the dual SVM's ``"fast"``
+  solver and the primal SVM's ``"libsvm"``;
+* for the primal SVM's ``"fast"`` solver, a primal-dual interior-point method on eq. (6)
+  whose cost is linear in n (:mod:`core.classifiers._svm_ipm`); its duals are rounded and
+  b is recomputed exactly as for cvxpy;
 * ``"cvxpy"``: the formulation as written, solved by Clarabel with tight tolerances.
 
-Conventions shared by both, so their results are comparable sample by sample:
+Conventions shared by all, so their results are comparable sample by sample:
 
 * samples with c_i = 0 are removed first (their a_i is bounded by 0 and their ζ_i is free,
   so they cannot change the solution), and indices are mapped back to the caller's rows;
 * a *support vector* is a sample with a_i > ``SV_RTOL``·C_i; libsvm's own active set is
-  exact (a_i is 0 or set exactly to a bound), the interior-point duals of cvxpy are
-  rounded with this tolerance: a_i ≤ SV_RTOL·C_i → 0, a_i ≥ (1 − SV_RTOL)·C_i → C_i;
+  exact (a_i is 0 or set exactly to a bound), the interior-point duals of cvxpy and of
+  :mod:`core.classifiers._svm_ipm` are rounded with this tolerance: a_i ≤ SV_RTOL·C_i → 0,
+  a_i ≥ (1 − SV_RTOL)·C_i → C_i;
 * b by S eq. (9): the mean of y_i − Σ_j a_j y_j k(x_i, x_j) over the margin support
-  vectors 0 < a_i < C_i; when there are none, b is not unique and both take the midpoint of
+  vectors 0 < a_i < C_i; when there are none, b is not unique and all take the midpoint of
   the interval of optimal b allowed by the KKT conditions (libsvm's rule, see
   :func:`intercept_eq9`).
 """
@@ -39,6 +44,8 @@ from ._base import check_positive
 SV_RTOL = 1e-6
 
 SOLVERS = ("fast", "cvxpy")
+#: The primal SVM also keeps libsvm, its former "fast" solver, by name.
+PRIMAL_SOLVERS = ("fast", "libsvm", "cvxpy")
 
 #: Clarabel settings for the exact path (its defaults are 1e-8).
 _CLARABEL = {
@@ -49,25 +56,27 @@ _CLARABEL = {
 }
 
 
-def prepare_fit(estimator: Any, X: Any, y: Any, sample_weight: Any):
-    """The checks both SVMs start with: P, tol and the solver, then the training data
-    with zero-cost rows dropped (they cannot change the optimum of eq. 6 or 7).
+def prepare_fit(
+    estimator: Any, X: Any, y: Any, sample_weight: Any, solvers: tuple[str, ...] = SOLVERS
+):
+    """The checks both SVMs start with: P, tol and the solver (one of ``solvers``), then the
+    training data with zero-cost rows dropped (they cannot change the optimum of eq. 6 or 7).
 
     Returns ``(P, tol, solver, X, y_pm, costs, rows)``; ``rows`` maps back to the
     caller's sample indices.
     """
     P = check_positive("P", estimator.P)
     tol = check_positive("tol", estimator.tol)
-    solver = check_solver(estimator.solver)
+    solver = check_solver(estimator.solver, solvers)
     X, y_pm, costs, _ = estimator._validate_training_data(X, y, sample_weight)
     rows = np.flatnonzero(costs > 0)
     return P, tol, solver, X[rows], y_pm[rows], costs[rows], rows
 
 
-def check_solver(solver: Any) -> str:
-    """``solver`` if it is one of :data:`SOLVERS`, else a ValueError."""
-    if solver not in SOLVERS:
-        raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+def check_solver(solver: Any, solvers: tuple[str, ...] = SOLVERS) -> str:
+    """``solver`` if it is one of ``solvers``, else a ValueError."""
+    if solver not in solvers:
+        raise ValueError(f"solver must be one of {solvers}, got {solver!r}")
     return solver
 
 

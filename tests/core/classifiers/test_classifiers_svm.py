@@ -76,11 +76,12 @@ def test_without_margin_support_vectors_both_take_the_kkt_midpoint(make_blobs):
 @pytest.mark.parametrize(("cls", "kernel"), [(PrimalSVM, {"kernel": "linear"}),
                                              (DualSVM, {"kernel": "rbf", "gamma": 1 / 6.0})])
 def test_exported_parameters_reproduce_libsvm(cls, kernel, make_blobs):
-    """The numpy runtime scores a fast-solver model exactly as libsvm itself does."""
+    """The numpy runtime scores a libsvm-solved model exactly as libsvm itself does."""
     X, y = make_blobs(120, 4, seed=9)
     X = X + 3.0
     extra = {"length_scale": 6.0} if cls is DualSVM else {}
-    model = cls(P=2.0, cost_fp=4.0, **extra).fit(X, y)
+    solver = "libsvm" if cls is PrimalSVM else "fast"
+    model = cls(P=2.0, cost_fp=4.0, solver=solver, **extra).fit(X, y)
     center = X.mean(axis=0) if cls is PrimalSVM else 0.0  # PrimalSVM solves on centred X
     svc = SVC(C=2.0, tol=model.tol, **kernel).fit(
         X - center, y, sample_weight=np.where(y < 0, 4.0, 1.0))
@@ -90,8 +91,9 @@ def test_exported_parameters_reproduce_libsvm(cls, kernel, make_blobs):
     assert_array_equal(model.support_, np.sort(svc.support_))
 
 
-@pytest.mark.parametrize("solver", ["fast", "cvxpy"])
-@pytest.mark.parametrize("cls", [PrimalSVM, DualSVM])
+@pytest.mark.parametrize(("cls", "solver"), [
+    (PrimalSVM, "fast"), (PrimalSVM, "libsvm"), (PrimalSVM, "cvxpy"),
+    (DualSVM, "fast"), (DualSVM, "cvxpy")])
 def test_zero_weight_removes_the_sample_and_indices_stay_the_callers(cls, solver, make_blobs):
     X, y = make_blobs(70, 3, seed=11)
     sw = np.ones(70)
