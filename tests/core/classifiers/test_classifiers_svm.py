@@ -1,10 +1,12 @@
-"""PrimalSVM and DualSVM: the fast (libsvm) and exact (cvxpy) solvers solve one problem.
+"""PrimalSVM and DualSVM: the fast (interior point / libsvm) and exact (cvxpy) solvers
+solve one problem.
 
 Agreement as SPEC §3 requires it, on several problems: the same support vectors and
 decision values within 1e-3 relative, |f_fast − f_cvxpy| ≤ 1e-3·max(1, |f_cvxpy|), on the
 training windows and on fresh ones. A support vector is a training row with
 a_i > 1e-6·P·c_i (core.classifiers._svm.SV_RTOL): libsvm's duals are exactly 0 off its
-active set; Clarabel's are ~1e-12·P·c_i there and ≥ 1e-3·P·c_i on these problems.
+active set; Clarabel's and the primal interior point's are ~1e-12·P·c_i there and
+≥ 1e-3·P·c_i on these problems.
 """
 
 from __future__ import annotations
@@ -113,3 +115,63 @@ def test_primal_svm_solves_eq6_not_liblinear(make_blobs):
     shifted = PrimalSVM(P=1.0).fit(X + 50.0, y)
     assert_allclose(shifted.coef_, base.coef_, rtol=1e-4, atol=1e-6)
     assert_allclose(shifted.decision_function(X + 50.0), base.decision_function(X), atol=1e-4)
+
+
+def _duplicated(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every third row repeated (identical windows occur in real recordings)."""
+    rows = np.concatenate([np.arange(len(y)), np.arange(0, len(y), 3)])
+    return X[rows], y[rows]
+
+
+LARGE_PROBLEMS = {
+    # name: (n, d, separation, estimator parameters, sample weights?, duplicate rows?)
+    "n=2000 overlapping": (2000, 8, 0.5, {}, False, False),
+    "n=2400 cost_fn=20": (2400, 6, 0.8, {"cost_fn": 20.0, "P": 0.5}, False, False),
+    "n=2000 sample weights": (2000, 10, 0.7, {"P": 2.0, "cost_fp": 3.0}, True, False),
+    "n=2000 duplicated rows": (2000, 5, 0.6, {}, False, True),
+    "n=2000 separable": (2000, 4, 4.0, {"P": 10.0}, False, False),
+}
+
+
+@pytest.mark.parametrize("name", list(LARGE_PROBLEMS))
+def test_primal_interior_point_agrees_with_cvxpy_at_scale(name, make_blobs):
+    """The linear-in-n default solves eq. (6) as cvxpy does: same SVs, decisions to 1e-3."""
+    n, d, separation, params, weighted, duplicated = LARGE_PROBLEMS[name]
+    X, y = make_blobs(n, d, separation=separation, seed=n + d)
+    if duplicated:
+        X, y = _duplicated(X, y)
+    sw = (np.random.default_rng(3).integers(0, 5, len(y)).astype(float) * 0.5
+          if weighted else None)
+    fast = PrimalSVM(solver="fast", **params).fit(X, y, sample_weight=sw)
+    exact = PrimalSVM(solver="cvxpy", **params).fit(X, y, sample_weight=sw)
+    X_eval = np.vstack([X, np.random.default_rng(4).normal(size=(300, d)) * 2.0])
+    assert len(exact.support_) >= 3  # a real support set, not a trivial one
+    assert_array_equal(fast.support_, exact.support_)
+    assert relative_gap(fast.decision_function(X_eval), exact.decision_function(X_eval)) <= 1e-3
+    assert_array_equal(fast.predict(X_eval), exact.predict(X_eval))
+    if "separable" in name:  # hard margin: every training window outside the margin band
+        assert np.all(y * fast.decision_function(X) >= 1 - 1e-6)
+
+
+def test_primal_interior_point_splits_duplicate_duals_evenly(make_blobs):
+    """a_i is not unique over identical rows; the fast solver shares it as cvxpy does."""
+    X, y = make_blobs(300, 3, separation=0.8, seed=21)
+    X, y = np.vstack([X, X]), np.concatenate([y, y])  # row i + 300 repeats row i
+    fast = PrimalSVM(solver="fast").fit(X, y)
+    exact = PrimalSVM(solver="cvxpy").fit(X, y)
+    a = np.zeros(600)
+    a[fast.support_] = np.abs(fast.dual_coef_)
+    margin = (a > 1e-6) & (a < 1 - 1e-6)  # C_i = 1: the duals that are not unique
+    assert margin.sum() >= 2
+    assert_allclose(a[:300], a[300:], atol=1e-6)
+    assert_array_equal(fast.support_, exact.support_)
+
+
+def test_primal_interior_point_is_deterministic(make_blobs):
+    X, y = make_blobs(1500, 12, separation=0.5, seed=22)
+    first = PrimalSVM(cost_fp=4.0).fit(X, y)
+    second = PrimalSVM(cost_fp=4.0).fit(X.copy(), y.copy())
+    assert first.intercept_ == second.intercept_
+    assert_array_equal(first.coef_, second.coef_)
+    assert_array_equal(first.support_, second.support_)
+    assert_array_equal(first.dual_coef_, second.dual_coef_)
