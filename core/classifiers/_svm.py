@@ -10,9 +10,8 @@ with the bias b unregularised. Interchangeable solvers:
 
 * libsvm through :class:`sklearn.svm.SVC` with ``C=P`` and ``sample_weight=c`` (libsvm's
   bound is C·sample_weight_i = P·c_i, and it leaves b out of the regulariser, so it solves
-  exactly eqs. 6/7; liblinear regularises b and does not): the dual SVM's ``"fast"``
-  solver and the primal SVM's ``"libsvm"``;
-* for the primal SVM's ``"fast"`` solver, a primal-dual interior-point method on eq. (6)
+  exactly eqs. 6/7; liblinear regularises b and does not): ``"fast"``;
+* for the primal SVM only, ``"interior_point"``: a primal-dual interior-point method on eq. (6)
   whose cost is linear in n (:mod:`core.classifiers._svm_ipm`); its duals are rounded and
   b is recomputed exactly as for cvxpy;
 * ``"cvxpy"``: the formulation as written, solved by Clarabel with tight tolerances.
@@ -44,8 +43,8 @@ from ._base import check_positive
 SV_RTOL = 1e-6
 
 SOLVERS = ("fast", "cvxpy")
-#: The primal SVM also keeps libsvm, its former "fast" solver, by name.
-PRIMAL_SOLVERS = ("fast", "libsvm", "cvxpy")
+#: The primal SVM also has a numpy interior point whose cost is linear in n.
+PRIMAL_SOLVERS = ("fast", "interior_point", "cvxpy")
 
 #: Clarabel settings for the exact path (its defaults are 1e-8).
 _CLARABEL = {

@@ -20,15 +20,17 @@ class PrimalSVM(BinaryCostClassifier):
 
     Solvers (all solve this same problem; see :mod:`core.classifiers._svm`):
 
-    * ``"fast"`` (default): a primal-dual interior-point method on eq. (6) in numpy
-      (:mod:`core.classifiers._svm_ipm`), O(n·D²) per iteration, so its cost grows linearly
-      in n; it stops at the cvxpy path's 1e-10 tolerances, and its duals a_i and b are
-      post-processed exactly as cvxpy's (rounding, S eq. 9).
-    * ``"libsvm"``: ``sklearn.svm.SVC(kernel="linear", C=P)`` fitted with ``sample_weight=c``.
+    * ``"fast"`` (default): libsvm, ``sklearn.svm.SVC(kernel="linear", C=P)`` fitted with
+      ``sample_weight=c``.
       libsvm solves the dual (S eq. 7 with k(x, z) = xᵀz) with the box 0 ≤ a_i ≤ P·c_i and
       an unregularised b, i.e. eq. (6) exactly; w = Σ a_i y_i x_i. Its SMO cost grows
       super-linearly in n. liblinear (``LinearSVC``) is not used: it penalises b like a
       weight, a different problem whose decisions differ by far more than 1e-3.
+    * ``"interior_point"``: a primal-dual interior-point method on eq. (6) in numpy
+      (:mod:`core.classifiers._svm_ipm`), O(n·D²) per iteration, so its cost grows linearly
+      in n (far faster than libsvm when the classes overlap and n is large, slower on
+      well-separated data); it stops at the cvxpy path's 1e-10 tolerances, and its duals
+      a_i and b are post-processed exactly as cvxpy's (rounding, S eq. 9).
     * ``"cvxpy"``: eq. (6) as written, solved by cvxpy/Clarabel; a_i are the duals of the
       margin constraints and b is recomputed from them by the rule of S eq. (9), so all
       solvers pick the same b when it is not unique.
@@ -42,9 +44,9 @@ class PrimalSVM(BinaryCostClassifier):
         Penalty on the weighted slack (S eq. 6), > 0.
     cost_fp, cost_fn : float
         Costs of a false positive and of a false negative (S eq. 1), > 0.
-    solver : {"fast", "libsvm", "cvxpy"}
+    solver : {"fast", "interior_point", "cvxpy"}
     tol : float
-        libsvm's stopping tolerance (KKT violation) for ``solver="libsvm"``; its default
+        libsvm's stopping tolerance (KKT violation) for ``solver="fast"``; its default
         1e-3 is too loose for decisions that agree with the exact solution to 1e-3. The
         other solvers stop at fixed 1e-10 tolerances.
 
@@ -84,12 +86,12 @@ class PrimalSVM(BinaryCostClassifier):
         # conditions the linear kernel, and move the shift into b.
         center = X.mean(axis=0)
         X = X - center
-        if solver == "libsvm":
+        if solver == "fast":
             support, dual_coef, intercept = _svm.libsvm(X, y_pm, costs, P, tol, kernel="linear")
             coef = dual_coef @ X[support]
         else:
             bound = P * costs
-            if solver == "fast":
+            if solver == "interior_point":
                 coef, _, a = primal_ipm(X, y_pm, bound)
                 a = _svm.clean_duals(a, bound)
             else:

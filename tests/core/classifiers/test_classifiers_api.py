@@ -27,7 +27,7 @@ ESTIMATORS = [
     DualSVM(),
     ElmanRNN(),
     PrimalSVM(solver="cvxpy"),
-    PrimalSVM(solver="libsvm"),
+    PrimalSVM(solver="interior_point"),
     DualSVM(solver="cvxpy"),
 ]
 
@@ -35,13 +35,12 @@ ESTIMATORS = [
 def expected_failed_checks(estimator) -> dict[str, str]:
     """Every exclusion, with its reason. Binary-only is a tag (multi_class=False), so sklearn
     skips its multiclass checks and runs check_classifier_not_supporting_multiclass."""
-    if (isinstance(estimator, PrimalSVM) and estimator.solver == "libsvm") or (
-            isinstance(estimator, DualSVM) and estimator.solver == "fast"):
+    if isinstance(estimator, PrimalSVM | DualSVM) and estimator.solver == "fast":
         # libsvm stops at its tolerance (tol=1e-5) and reaches the optimum along a different
         # path for repeated rows than for integer weights: the two fits agree to ~1e-6, not
         # to this check's rtol=1e-7 (sklearn lists the same exclusion for SVC). The weights
         # themselves are exact (C_i = P·c_i): the cvxpy solvers and the primal SVM's
-        # interior-point "fast" solver (stopped at 1e-10) pass the check.
+        # interior point (stopped at 1e-10) pass the check.
         return {
             "check_sample_weight_equivalence_on_dense_data": (
                 "libsvm's stopping tolerance: equal to ~1e-6, the check needs 1e-7"

@@ -1,5 +1,5 @@
-"""PrimalSVM and DualSVM: the fast (interior point / libsvm) and exact (cvxpy) solvers
-solve one problem.
+"""PrimalSVM and DualSVM: the fast (libsvm), the primal interior point and the exact
+(cvxpy) solvers solve one problem.
 
 Agreement as SPEC §3 requires it, on several problems: the same support vectors and
 decision values within 1e-3 relative, |f_fast − f_cvxpy| ≤ 1e-3·max(1, |f_cvxpy|), on the
@@ -78,12 +78,11 @@ def test_without_margin_support_vectors_both_take_the_kkt_midpoint(make_blobs):
 @pytest.mark.parametrize(("cls", "kernel"), [(PrimalSVM, {"kernel": "linear"}),
                                              (DualSVM, {"kernel": "rbf", "gamma": 1 / 6.0})])
 def test_exported_parameters_reproduce_libsvm(cls, kernel, make_blobs):
-    """The numpy runtime scores a libsvm-solved model exactly as libsvm itself does."""
+    """The numpy runtime scores a fast-solver model exactly as libsvm itself does."""
     X, y = make_blobs(120, 4, seed=9)
     X = X + 3.0
     extra = {"length_scale": 6.0} if cls is DualSVM else {}
-    solver = "libsvm" if cls is PrimalSVM else "fast"
-    model = cls(P=2.0, cost_fp=4.0, solver=solver, **extra).fit(X, y)
+    model = cls(P=2.0, cost_fp=4.0, **extra).fit(X, y)
     center = X.mean(axis=0) if cls is PrimalSVM else 0.0  # PrimalSVM solves on centred X
     svc = SVC(C=2.0, tol=model.tol, **kernel).fit(
         X - center, y, sample_weight=np.where(y < 0, 4.0, 1.0))
@@ -94,7 +93,7 @@ def test_exported_parameters_reproduce_libsvm(cls, kernel, make_blobs):
 
 
 @pytest.mark.parametrize(("cls", "solver"), [
-    (PrimalSVM, "fast"), (PrimalSVM, "libsvm"), (PrimalSVM, "cvxpy"),
+    (PrimalSVM, "fast"), (PrimalSVM, "interior_point"), (PrimalSVM, "cvxpy"),
     (DualSVM, "fast"), (DualSVM, "cvxpy")])
 def test_zero_weight_removes_the_sample_and_indices_stay_the_callers(cls, solver, make_blobs):
     X, y = make_blobs(70, 3, seed=11)
@@ -123,6 +122,17 @@ def _duplicated(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return X[rows], y[rows]
 
 
+@pytest.mark.parametrize("name", list(PROBLEMS))
+def test_primal_interior_point_agrees_with_cvxpy(name, make_blobs):
+    _, exact, _, _, X_eval = fit_both(PrimalSVM, make_blobs, name)
+    n, d, separation, params, weighted = PROBLEMS[name]
+    X, y = make_blobs(n, d, separation=separation, seed=len(name))
+    sw = np.random.default_rng(7).integers(0, 4, n).astype(float) if weighted else None
+    model = PrimalSVM(solver="interior_point", **params).fit(X, y, sample_weight=sw)
+    assert_array_equal(model.support_, exact.support_)
+    assert relative_gap(model.decision_function(X_eval), exact.decision_function(X_eval)) <= 1e-3
+
+
 LARGE_PROBLEMS = {
     # name: (n, d, separation, estimator parameters, sample weights?, duplicate rows?)
     "n=2000 overlapping": (2000, 8, 0.5, {}, False, False),
@@ -135,14 +145,14 @@ LARGE_PROBLEMS = {
 
 @pytest.mark.parametrize("name", list(LARGE_PROBLEMS))
 def test_primal_interior_point_agrees_with_cvxpy_at_scale(name, make_blobs):
-    """The linear-in-n default solves eq. (6) as cvxpy does: same SVs, decisions to 1e-3."""
+    """The linear-in-n solver solves eq. (6) as cvxpy does: same SVs, decisions to 1e-3."""
     n, d, separation, params, weighted, duplicated = LARGE_PROBLEMS[name]
     X, y = make_blobs(n, d, separation=separation, seed=n + d)
     if duplicated:
         X, y = _duplicated(X, y)
     sw = (np.random.default_rng(3).integers(0, 5, len(y)).astype(float) * 0.5
           if weighted else None)
-    fast = PrimalSVM(solver="fast", **params).fit(X, y, sample_weight=sw)
+    fast = PrimalSVM(solver="interior_point", **params).fit(X, y, sample_weight=sw)
     exact = PrimalSVM(solver="cvxpy", **params).fit(X, y, sample_weight=sw)
     X_eval = np.vstack([X, np.random.default_rng(4).normal(size=(300, d)) * 2.0])
     assert len(exact.support_) >= 3  # a real support set, not a trivial one
@@ -154,10 +164,10 @@ def test_primal_interior_point_agrees_with_cvxpy_at_scale(name, make_blobs):
 
 
 def test_primal_interior_point_splits_duplicate_duals_evenly(make_blobs):
-    """a_i is not unique over identical rows; the fast solver shares it as cvxpy does."""
+    """a_i is not unique over identical rows; the interior point shares it as cvxpy does."""
     X, y = make_blobs(300, 3, separation=0.8, seed=21)
     X, y = np.vstack([X, X]), np.concatenate([y, y])  # row i + 300 repeats row i
-    fast = PrimalSVM(solver="fast").fit(X, y)
+    fast = PrimalSVM(solver="interior_point").fit(X, y)
     exact = PrimalSVM(solver="cvxpy").fit(X, y)
     a = np.zeros(600)
     a[fast.support_] = np.abs(fast.dual_coef_)
@@ -169,8 +179,8 @@ def test_primal_interior_point_splits_duplicate_duals_evenly(make_blobs):
 
 def test_primal_interior_point_is_deterministic(make_blobs):
     X, y = make_blobs(1500, 12, separation=0.5, seed=22)
-    first = PrimalSVM(cost_fp=4.0).fit(X, y)
-    second = PrimalSVM(cost_fp=4.0).fit(X.copy(), y.copy())
+    first = PrimalSVM(cost_fp=4.0, solver="interior_point").fit(X, y)
+    second = PrimalSVM(cost_fp=4.0, solver="interior_point").fit(X.copy(), y.copy())
     assert first.intercept_ == second.intercept_
     assert_array_equal(first.coef_, second.coef_)
     assert_array_equal(first.support_, second.support_)
