@@ -19,8 +19,6 @@ one (D+1)×(D+1) system in (Δw, Δb),
 
 so one iteration costs O(n·D²) (forming X̂ᵀΘX̂) plus O(D³), and the number of iterations
 hardly depends on n: the fit is linear in n, where libsvm's dual SMO is super-linear.
-After every step w is reset to Σ a_i y_i x_i (the first KKT condition holds exactly along
-the iterates), which keeps late, ill-conditioned iterations from stalling on rounding.
 
 Why it reaches the optimum of eq. (6) (proof sketch): eq. (6) is a convex QP with a
 non-empty, bounded-below feasible set, so the KKT conditions above are necessary and
@@ -134,7 +132,6 @@ def _iterate(
     eye = np.eye(d + 1)
     eye[d, d] = 0.0
     st = _State(d, bound)
-    st.w = X.T @ (st.a * y_pm)
     for _ in range(MAX_ITER):
         res = _residuals(X, y_pm, bound, st)
         if _converged(res, st, bound):
@@ -154,9 +151,6 @@ def _iterate(
         step = _direction(X, y_pm, theta, system, res, r_as, r_nz, st)
         alpha = min(1.0, _STEP_TO_BOUNDARY * _max_step(st, step))
         _take(st, step, alpha)
-        # w = Σ a_i y_i x_i is linear in a, so the exact Newton step keeps it; restoring it
-        # exactly stops rounding in the ill-conditioned late systems from stalling r_w.
-        st.w = X.T @ (st.a * y_pm)
     warnings.warn("primal SVM interior point: iteration limit reached before 1e-10",
                   RuntimeWarning, stacklevel=3)
     return st.w, st.b, st.a
