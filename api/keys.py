@@ -116,7 +116,12 @@ def create_workspace_with_key(session: Session, name: str) -> tuple[Workspace, s
 def revoke_key(session: Session, prefix: str) -> bool:
     """Revoke the key with this prefix (or the key itself); ``False`` if there is none."""
     prefix = parse_key(prefix) or prefix
-    row = session.scalars(select(ApiKey).where(ApiKey.prefix == prefix)).one_or_none()
+    return _revoke(session, session.scalars(select(ApiKey).where(
+        ApiKey.prefix == prefix)).one_or_none())
+
+
+def _revoke(session: Session, row: ApiKey | None) -> bool:
+    """Mark ``row`` revoked (once: a second revoke keeps the first date); False if None."""
     if row is None:
         return False
     if row.revoked_at is None:
@@ -150,13 +155,7 @@ def workspace_key(session: Session, workspace_id: str, prefix: str | None) -> Ap
 
 def revoke_workspace_key(session: Session, workspace_id: str, prefix: str) -> bool:
     """Revoke the workspace's key with this prefix; ``False`` if the workspace has none."""
-    row = workspace_key(session, workspace_id, prefix)
-    if row is None:
-        return False
-    if row.revoked_at is None:
-        row.revoked_at = datetime.now(UTC)
-        session.flush()
-    return True
+    return _revoke(session, workspace_key(session, workspace_id, prefix))
 
 
 def ensure_default_workspace(session: Session) -> tuple[Workspace, str | None]:
