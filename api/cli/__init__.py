@@ -10,6 +10,7 @@ from . import (
     db,
     demo,
     detect,
+    evaluate,
     fit,
     jobs,
     keys,
@@ -29,7 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Train, evaluate and run detectors of contact-force transients.",
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (demo, simulate, fit, train, detect, serve, worker, db, keys, remote,
+    for module in (demo, simulate, fit, train, detect, evaluate, serve, worker, db, keys, remote,
                    jobs, models, webhooks):
         module.register(commands)
     return parser

@@ -99,3 +99,44 @@ def test_train_refuses_unknown_events_and_bad_worker_counts(snap_dir):
     assert done.returncode == 2 and "no event labelled 'slide'" in done.stderr
     done = run("train", str(snap_dir), "--event", "snap", "--workers", "0")
     assert done.returncode == 2 and "--workers" in done.stderr
+
+
+def test_evaluate_equals_the_jobs_test_replay_and_runs_on_new_recordings(snap_dir, tmp_path):
+    bundle, summary = tmp_path / "model.zip", tmp_path / "summary.json"
+    done = run("train", str(snap_dir), "--event", "snap", "--profile", "quick",
+               "--json", str(summary), "--out", str(bundle))
+    assert done.returncode == 0, done.stderr
+    result = json.loads(summary.read_text())
+    test_groups = result["split"]["test"]
+    assert test_groups and result["selected"]["test"]["stream"]["recordings"] > 0
+    args = [arg for g in test_groups for arg in ("--group", g)]
+    evaluation = tmp_path / "evaluation.json"
+    done = run("evaluate", str(bundle), str(snap_dir), *args, "--json", str(evaluation))
+    assert done.returncode == 0, done.stderr
+    replay = json.loads(evaluation.read_text())
+    assert replay["totals"] == result["selected"]["test"]["stream"]
+    assert {r["group"] for r in replay["recordings"]} == set(test_groups)
+    assert f"{replay['totals']['hits']} hits" in done.stdout.replace("\n", " ")
+    for r in replay["recordings"]:
+        assert r["hits"] + r["misses"] == r["events"] == 1
+        assert len(r["delays_ms"]) == r["hits"]
+        assert len(r["detections"]) == r["hits"] + r["false_alarms"]
+
+    fresh = tmp_path / "fresh"
+    done = run("simulate", "--motion", "snap", "--parts", "2", "--per-part", "2", "--seed",
+               "7", "--out", str(fresh))
+    assert done.returncode == 0, done.stderr
+    done = run("evaluate", str(bundle), str(fresh), "--json", str(evaluation))
+    assert done.returncode == 0, done.stderr
+    totals = json.loads(evaluation.read_text())["totals"]
+    assert totals["recordings"] == 4 and totals["hits"] + totals["misses"] == 4
+
+
+def test_evaluate_reports_bad_input_in_one_line(snap_dir, tmp_path):
+    bundle = tmp_path / "model.zip"
+    done = run("fit", str(snap_dir), "--event", "snap", "--kind", "ls", "--out", str(bundle))
+    assert done.returncode == 0, done.stderr
+    done = run("evaluate", str(bundle), str(snap_dir), "--group", "nowhere")
+    assert done.returncode == 2 and "nowhere" in done.stderr
+    done = run("evaluate", str(tmp_path / "missing.zip"), str(snap_dir))
+    assert done.returncode == 2 and "Traceback" not in done.stderr
