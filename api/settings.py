@@ -97,6 +97,8 @@ class ServiceSettings(BaseSettings):
     session_secret: str | None = Field(None, min_length=32)
     session_hours: float = Field(12.0, gt=0, le=24 * 30)
     max_compare_recordings: int = Field(500, gt=0)
+    # POST …/versions/{version}/evaluate replays synchronously: at most this many samples
+    max_evaluate_samples: int = Field(5_000_000, gt=0)
 
     @field_validator("database_url", "broker_url", "session_secret", "metrics_token",
                      mode="before")

@@ -34,7 +34,7 @@ from api.datasets.schemas import (
 )
 from api.jobs.schemas import JobOut
 from api.keys_schemas import KeyOut
-from api.models.schemas import AliasOut, DetectOut, ModelOut, VersionOut
+from api.models.schemas import AliasOut, DetectOut, EvaluateOut, ModelOut, VersionOut
 from api.webhooks.schemas import DeliveryOut, SecretOut
 
 from .folder import import_folder
@@ -327,6 +327,17 @@ class Client:
                 "POST", f"/v1/models/{name}/versions/{version}/detect", idempotent=True,
                 data=data, files={"file": (path.name, handle, "application/octet-stream")})
         return DetectOut.model_validate(response.json())
+
+    def evaluate(self, name: str, version: int | str, dataset_id: str,
+                 groups: list[str] | None = None) -> EvaluateOut:
+        """Replay a version over a stored dataset (only ``groups`` when given) on the server:
+        per recording and total hits, misses, false alarms and delays (nothing is stored)."""
+        body: dict[str, Any] = {"dataset_id": dataset_id}
+        if groups is not None:
+            body["groups"] = list(groups)
+        return EvaluateOut.model_validate(self._json(
+            "POST", f"/v1/models/{name}/versions/{version}/evaluate", json=body,
+            idempotent=True))
 
     # -- keys ---------------------------------------------------------------------------
     def list_keys(self) -> list[KeyOut]:

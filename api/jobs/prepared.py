@@ -16,20 +16,11 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from api.datasets.stored import core_recordings
 from api.db import Dataset, Recording
 from api.storage import ArtifactStore
 from core.preparation import PreparedData
 from core.recordings import Dataset as CoreDataset
-from core.recordings import Event
-from core.recordings import Recording as CoreRecording
-
-
-def recording_names(rows: list[Recording]) -> list[str]:
-    """Each row's name in a job: its original name, or with its id where names repeat."""
-    names = [row.original_name or row.id for row in rows]
-    repeated = {n for n in names if names.count(n) > 1}
-    return [f"{n}#{row.id[:8]}" if n in repeated else n for n, row in zip(names, rows,
-                                                                           strict=True)]
 
 
 def load_dataset(session: Session, store: ArtifactStore,
@@ -40,12 +31,7 @@ def load_dataset(session: Session, store: ArtifactStore,
     Raises ValueError (e.g. ``RecordingError``) when the dataset holds no recordings."""
     rows = list(session.scalars(select(Recording).where(Recording.dataset_id == dataset.id)
                                 .order_by(Recording.created_at, Recording.id)))
-    recordings = []
-    for name, row in zip(recording_names(rows), rows, strict=True):
-        data = np.load(store.path_of(row.array_sha256), mmap_mode="r", allow_pickle=False)
-        events = tuple(Event(e["label"], int(e["index"])) for e in row.events)
-        recordings.append(CoreRecording(name, data, tuple(row.channels), row.sample_rate_hz,
-                                        row.group, events))
+    recordings = core_recordings(store, rows)
     return CoreDataset(tuple(recordings), dataset.name), sorted(r.sha256 for r in rows)
 
 

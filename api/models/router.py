@@ -13,7 +13,17 @@ from api.datasets.router import PROBLEM, uploaded_form
 from api.openapi import binary, multipart_body
 
 from . import repository, service
-from .schemas import ALIAS, MODEL_NAME, AliasOut, AliasSet, DetectOut, ModelOut, VersionOut
+from .schemas import (
+    ALIAS,
+    MODEL_NAME,
+    AliasOut,
+    AliasSet,
+    DetectOut,
+    EvaluateIn,
+    EvaluateOut,
+    ModelOut,
+    VersionOut,
+)
 
 router = APIRouter(prefix="/v1", tags=["models"])
 ERRORS = {400: PROBLEM, 401: PROBLEM, 404: PROBLEM, 413: PROBLEM, 422: PROBLEM}
@@ -102,3 +112,18 @@ async def detect(name: ModelName, version: str, request: Request, ws: deps.Curre
     async with uploaded_form(request, db, store) as form:
         return await run_in_threadpool(service.detect, store, model, row, form.files["file"],
                                        form.fields)
+
+
+@router.post("/models/{name}/versions/{version}/evaluate", response_model=EvaluateOut,
+             responses=ERRORS)
+def evaluate(name: ModelName, version: str, body: EvaluateIn, request: Request,
+             ws: deps.CurrentWorkspace, db: deps.DbSession, store: deps.Store):
+    """Replay the version over a dataset of this workspace (optionally only some groups),
+    synchronously: per recording the hits, misses, false alarms, delays and detection
+    samples, and the totals, with the version's trigger and its job's label, tolerance and
+    maximum delay (on the job's own test groups: its ``selected.test.stream``). At most
+    TRANSIENT_MAX_EVALUATE_SAMPLES samples (413 beyond). Nothing is stored."""
+    model = repository.model(db, ws.id, name)
+    row = repository.version(db, model, version)
+    return service.evaluate(db, store, model, row, ws.id, body,
+                            request.app.state.settings.max_evaluate_samples)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any
+from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -67,3 +67,54 @@ class DetectOut(BaseModel):
     missed: list[int] | None = None
     stream: dict[str, Any] | None
     threshold_baseline: dict[str, Any] | None
+
+
+class EvaluateIn(BaseModel):
+    """A dataset of the caller's workspace to replay the version over, optionally only
+    some of its groups (default: every recording)."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={
+        "examples": [{"dataset_id": "4f0c…", "groups": ["part-05", "part-06"]}]})
+
+    dataset_id: str = Field(min_length=1, max_length=36)
+    groups: list[Annotated[str, Field(min_length=1, max_length=200)]] | None = Field(
+        None, min_length=1, max_length=10_000)
+
+
+class EvaluatedRecording(BaseModel):
+    """One recording's stream replay: counts, each hit's delay (ms, in event order), every
+    detection sample, the events missed and the detections that are false alarms."""
+
+    name: str
+    group: str
+    events: int
+    hits: int
+    misses: int
+    false_alarms: int
+    delays_ms: list[float]
+    detections: list[int]
+    missed_events: list[int]
+    false_alarm_detections: list[int]
+
+
+class ReplayTotals(BaseModel):
+    """The totals of a stream replay (SPEC §3), as in a job result's ``stream``."""
+
+    recordings: int
+    hits: int
+    false_alarms: int
+    misses: int
+    delay_ms_median: float | None
+    delay_ms_max: float | None
+
+
+class EvaluateOut(BaseModel):
+    """The version replayed over the dataset's recordings with its own trigger and the
+    label, tolerance and maximum delay of its job: per recording and in total."""
+
+    model: str
+    version: int
+    dataset_id: str
+    label: str
+    recordings: list[EvaluatedRecording]
+    totals: ReplayTotals

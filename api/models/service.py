@@ -8,18 +8,20 @@ from pathlib import PurePosixPath
 import numpy as np
 from sqlalchemy.orm import Session
 
+from api.datasets import repository as datasets
 from api.datasets.service import as_problem, decode_fields, upload_suffix
+from api.datasets.stored import core_recordings
 from api.db import Model, ModelAlias, ModelVersion, Recording
 from api.db.models import utcnow
-from api.errors import Conflict, NotFound, Unprocessable
+from api.errors import Conflict, NotFound, PayloadTooLarge, Unprocessable
 from api.storage import ArtifactStore
 from api.uploads.multipart import UploadedFile
 from core.bundle import read_bundle
-from core.detection import detect_recording
+from core.detection import detect_recording, evaluate_bundle
 from core.recordings import RecordingError, load_recording
 
 from . import repository
-from .schemas import AliasOut, DetectOut, ModelOut, VersionOut
+from .schemas import AliasOut, DetectOut, EvaluateIn, EvaluateOut, ModelOut, VersionOut
 
 
 def model_views(session: Session, models: list[Model]) -> list[ModelOut]:
@@ -106,6 +108,37 @@ def detect_stored(store: ArtifactStore, model: Model, row: ModelVersion,
     except ValueError as exc:
         raise Unprocessable(str(exc), field="recording") from None
     return DetectOut(model=model.name, version=row.version, **found)
+
+
+def evaluate(session: Session, store: ArtifactStore, model: Model, row: ModelVersion,
+             workspace_id: str, body: EvaluateIn, max_samples: int) -> EvaluateOut:
+    """The version's stream replay over the dataset's recordings of ``body.groups`` (all by
+    default), as ``transient evaluate`` computes it. 404 for a dataset of another
+    workspace, 422 naming ``groups`` for a group without recordings or ``dataset_id`` for
+    recordings the detector cannot read, 413 beyond ``max_samples`` samples. The rows are
+    read, then the transaction ends before the replay: no lock is held while it runs."""
+    dataset = datasets.dataset(session, workspace_id, body.dataset_id)
+    rows = datasets.recordings(session, workspace_id, dataset.id)
+    if body.groups is not None:
+        unknown = sorted(set(body.groups) - {r.group for r in rows})
+        if unknown:
+            raise Unprocessable(f"the dataset has no recording in groups {unknown}",
+                                field="groups")
+        rows = [r for r in rows if r.group in set(body.groups)]
+    if not rows:
+        raise Unprocessable("the dataset holds no recordings", field="dataset_id")
+    samples = sum(r.n_samples for r in rows)
+    if samples > max_samples:
+        raise PayloadTooLarge(f"the selected recordings hold {samples} samples; an evaluation "
+                              f"replays at most {max_samples} (TRANSIENT_MAX_EVALUATE_SAMPLES)"
+                              "; select fewer groups", field="dataset_id")
+    session.commit()  # SQLite: no write lock held while the version replays
+    detector, manifest = load_version(store, row)
+    try:
+        result = evaluate_bundle(detector, manifest, core_recordings(store, rows))
+    except ValueError as exc:
+        raise Unprocessable(str(exc), field="dataset_id") from None
+    return EvaluateOut(model=model.name, version=row.version, dataset_id=dataset.id, **result)
 
 
 def delete_version(session: Session, model: Model, row: ModelVersion) -> None:

@@ -96,6 +96,16 @@ def test_every_multipart_body_is_described(document, path, schema, fields):
     assert "file" in described["required"]
 
 
+def test_evaluate_documents_its_body_answer_and_size_limit(document):
+    op = document["paths"]["/v1/models/{name}/versions/{version}/evaluate"]["post"]
+    assert op["requestBody"]["content"]["application/json"]["schema"] == {
+        "$ref": "#/components/schemas/EvaluateIn"}
+    assert op["responses"]["200"]["content"]["application/json"]["schema"] == {
+        "$ref": "#/components/schemas/EvaluateOut"}
+    assert {"404", "413", "422"} <= set(op["responses"])
+    assert "TRANSIENT_MAX_EVALUATE_SAMPLES" in op["description"]
+
+
 def test_operation_ids_are_the_handlers_names_and_unique(document):
     ids = [op["operationId"] for _, _, op in operations(document)]
     assert len(ids) == len(set(ids))

@@ -263,6 +263,68 @@ def test_transient_detect_offline_reports_what_the_server_does(registered, tmp_p
     assert missing.returncode == 2 and "none.zip" in missing.stderr
 
 
+def test_evaluate_replays_a_version_as_the_job_did_on_its_test_groups(registered):
+    from api.client import ApiError, Client
+    from core.detection import evaluate_bundle, select_groups
+    from core.recordings import load_folder
+
+    app, client, a, _, job, folder = registered
+    result = client.get(f"/v1/jobs/{job['id']}/results", headers=a).json()
+    test_groups = result["split"]["test"]
+    assert test_groups
+    before = counts(app)
+    body = {"dataset_id": job["dataset_id"], "groups": test_groups}
+    answer = client.post("/v1/models/snap/versions/1/evaluate", headers=a, json=body)
+    assert answer.status_code == 200, answer.text
+    evaluated = answer.json()
+    assert evaluated["totals"] == result["selected"]["test"]["stream"]
+    assert {r["group"] for r in evaluated["recordings"]} == set(test_groups)
+    assert evaluated["model"] == "snap" and evaluated["version"] == 1
+    detector, manifest = read_bundle(
+        client.get("/v1/models/snap/versions/1/bundle", headers=a).content)
+    offline = evaluate_bundle(detector, manifest,
+                              select_groups(load_folder(folder).recordings, test_groups))
+    assert evaluated["totals"] == offline["totals"]
+    assert [{k: v for k, v in r.items() if k != "name"} for r in evaluated["recordings"]] == \
+        [{k: v for k, v in r.items() if k != "name"} for r in offline["recordings"]]
+    everything = client.post("/v1/models/snap/versions/1/evaluate", headers=a,
+                             json={"dataset_id": job["dataset_id"]}).json()
+    assert everything["totals"]["recordings"] == 12
+    with Client("http://testserver", a["Authorization"].split()[1],
+                transport=client._transport, retries=0) as c:
+        assert c.evaluate("snap", 1, job["dataset_id"], groups=test_groups).model_dump(
+            mode="json") == evaluated
+        with pytest.raises(ApiError) as info:
+            c.evaluate("snap", 1, job["dataset_id"], groups=["nowhere"])
+        assert info.value.status == 422 and info.value.field == "groups"
+    assert counts(app) == before  # nothing stored
+
+
+def test_evaluate_is_scoped_to_the_workspace_and_bounded(registered):
+    from tests.api.test_jobs import import_folder
+
+    app, client, a, b, job, folder = registered
+    url = "/v1/models/snap/versions/1/evaluate"
+    own = {"dataset_id": job["dataset_id"]}
+    assert client.post(url, headers=b, json=own).status_code == 404  # A's model
+    theirs = import_folder(client, b, folder, name="b-eval")
+    answer = client.post(url, headers=a, json={"dataset_id": theirs})
+    assert answer.status_code == 404 and "dataset" in answer.json()["detail"]
+    assert client.delete(f"/v1/datasets/{theirs}", headers=b).status_code == 204
+    for bad, field in (({**own, "groups": []}, "groups"), ({**own, "extra": 1}, "extra"),
+                       ({}, "dataset_id")):
+        answer = client.post(url, headers=a, json=bad)
+        assert answer.status_code == 422 and field in answer.text, bad
+    settings = app.state.settings
+    app.state.settings = settings.model_copy(update={"max_evaluate_samples": 100})
+    try:
+        answer = client.post(url, headers=a, json=own)
+    finally:
+        app.state.settings = settings
+    assert answer.status_code == 413
+    assert "TRANSIENT_MAX_EVALUATE_SAMPLES" in answer.json()["detail"]
+
+
 def test_lifecycle_deletes_through_the_client(registered, tmp_path):
     """Runs last (it deletes v1): versions pinned by an alias, jobs that made a version or
     still run, and datasets a queued job uses answer 409; then each goes, others' are 404,
