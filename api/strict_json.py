@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import math
 
-from api.errors import Unprocessable
+from starlette.exceptions import HTTPException
+
+from api.errors import Problem, Unprocessable
 from api.uploads.body_limit import STREAMED
 
 #: nesting depth of a JSON body (objects and arrays); the deepest API body nests 3 levels
@@ -81,19 +83,26 @@ class JsonGuard:
         if scope["type"] != "http" or not _is_json(scope) or STREAMED.match(scope["path"]):
             await self.app(scope, receive, send)
             return
+        from api.problems import problem_response
+
         messages, body = [], b""
-        while True:
-            message = await receive()
-            messages.append(message)
-            if message["type"] != "http.request":
-                break
-            body += message.get("body", b"")
-            if not message.get("more_body", False):
-                break
+        try:
+            while True:
+                message = await receive()
+                messages.append(message)
+                if message["type"] != "http.request":
+                    break
+                body += message.get("body", b"")
+                if not message.get("more_body", False):
+                    break
+        except HTTPException as exc:
+            # the body cap (api.uploads.body_limit) raises while the body is read; read here,
+            # outside any route, nothing else would turn it into its problem response
+            await problem_response(Problem(str(exc.detail), status=exc.status_code,
+                                           title=str(exc.detail)))(scope, receive, send)
+            return
         refusal = _refusal(body)
         if refusal is not None:
-            from api.problems import problem_response
-
             await problem_response(Unprocessable(refusal, field="body"))(scope, receive, send)
             return
 

@@ -214,6 +214,25 @@ def test_non_finite_huge_and_deep_json_is_a_4xx_and_stores_nothing(small, raw):
     assert client.get("/v1/datasets", headers=a).json() == []
 
 
+def test_a_json_body_over_the_cap_is_413_with_or_without_a_key(small):
+    """The JSON check reads the body before any route: the body cap met there is its own
+    413 problem, not a 500 (it once escaped the middleware as an exception)."""
+    _, client, a, _ = small
+    raw = ('{"name": "x", "extra": "' + "x" * (2 << 20) + '"}').encode()
+
+    def chunked():  # no Content-Length: the cap is met while reading
+        for start in range(0, len(raw), 1 << 16):
+            yield raw[start:start + (1 << 16)]
+
+    for headers in (a, {}):
+        refused = client.post("/v1/datasets", headers={**headers, "Content-Type":
+                                                      "application/json"}, content=chunked())
+        assert refused.status_code == 413, refused.text
+        assert refused.headers["content-type"].startswith("application/problem+json")
+        assert "larger than" in refused.json()["detail"]
+    assert client.get("/v1/datasets", headers=a).json() == []
+
+
 def test_non_finite_numbers_in_a_job_or_an_event_are_refused(small):
     _, client, a, _ = small
     ds = _dataset(client, a, channels=["Fz", "Tx", "Ty"])
