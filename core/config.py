@@ -14,7 +14,7 @@ REPLAY_MODES = ("first", "continuous")
 # What each annotation admits (bool is not a number here, though Python says it is).
 _TYPES: dict[str, tuple[type, ...]] = {
     "int": (int,), "float": (int, float), "str": (str,), "int | None": (int, type(None)),
-    "tuple[float, ...]": (tuple,),
+    "tuple[float, ...]": (tuple,), "float | None": (int, float, type(None)),
 }
 
 
@@ -31,7 +31,7 @@ def check_types(instance: Any) -> None:
             ok = all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
         if not ok:
             kind = {"int": "an integer", "float": "a number", "str": "a string",
-                    "int | None": "an integer or null",
+                    "int | None": "an integer or null", "float | None": "a number or null",
                     "tuple[float, ...]": "a list of numbers"}[str(f.type)]
             raise ValueError(f"{f.name} must be {kind}, got {value!r}")
 
@@ -68,6 +68,10 @@ class Settings:
     ``arming_s`` (seconds, 0 to 60): no detection counts before that time from the start of
     a recording (or a :meth:`~core.runtime.Detector.reset`), in the replay and the runtime;
     ``threshold_horizon_s`` bounds how late the threshold baseline may fire after an event.
+    ``max_false_alarms_per_hour`` (the operating point; ≥ 0, default None: keep
+    ``decision_threshold``): the shipped threshold is the one of the validation threshold
+    curve that keeps false alarms per hour of replayed validation signal within the budget
+    with the most hits, then the least median delay, then the lowest threshold.
     """
 
     cost_fp: float = 1.0
@@ -86,6 +90,7 @@ class Settings:
     arming_s: float = 0.0
     threshold_horizon_s: float = 1.0
     decision_threshold: float = 0.0
+    max_false_alarms_per_hour: float | None = None
 
     def __post_init__(self) -> None:
         check_types(self)
@@ -112,6 +117,9 @@ class Settings:
             (finite(self.threshold_horizon_s) and 0 < self.threshold_horizon_s <= MAX_HORIZON_S,
              f"threshold_horizon_s must be in (0, {MAX_HORIZON_S:g}]"),
             (finite(self.decision_threshold), "decision_threshold must be a finite number"),
+            (self.max_false_alarms_per_hour is None
+             or (finite(self.max_false_alarms_per_hour) and self.max_false_alarms_per_hour >= 0),
+             "max_false_alarms_per_hour must be a finite number ≥ 0 (or null)"),
             (finite(self.arming_s) and 0 <= self.arming_s <= MAX_ARMING_S,
              f"arming_s must be in [0, {MAX_ARMING_S:g}]"),
         ]

@@ -114,15 +114,21 @@ def stream_replay(
     max_delay: int,
     refractory: int | None = None,
     arming: int | None = None,
+    threshold: float | None = None,
+    scans: Sequence[np.ndarray] | None = None,
 ) -> list[ReplayOutcome]:
     """Run the runtime detector over each recording and classify its detections.
 
     The detections are :meth:`Detector.detect`'s (the trigger that ``push`` applies too);
-    ``mode``, ``refractory`` and ``arming`` (samples) default to the detector's own.
+    ``mode``, ``refractory``, ``arming`` (samples) and ``threshold`` default to the
+    detector's own. ``scans`` (one :meth:`Detector.scan` per recording) spares rescoring
+    when the same recordings are replayed at several thresholds (the threshold curve).
     """
     outcomes = []
-    for rec in recordings:
-        fired = detections(detector.scan(rec.data), detector.threshold, mode or detector.mode,
+    threshold = detector.threshold if threshold is None else threshold
+    for k, rec in enumerate(recordings):
+        scores = detector.scan(rec.data) if scans is None else scans[k]
+        fired = detections(scores, threshold, mode or detector.mode,
                            refractory or detector.refractory,
                            detector.arming if arming is None else arming)
         outcomes.append(

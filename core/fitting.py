@@ -29,6 +29,7 @@ from .evaluation import (
     threshold_replay,
     window_metrics,
 )
+from .operating_point import choose_threshold, threshold_curve
 from .preparation import PreparedData
 from .recordings import Dataset
 from .runtime import Detector
@@ -70,6 +71,7 @@ class FitResult:
     baseline_replay: list[ReplayOutcome]
     test: PartEvaluation | None = None
     seed: int | None = None
+    threshold_curve: list[dict] | None = None
 
     def stream(self) -> dict:
         return summarise_replay(self.replay, self.detector.sample_rate_hz)
@@ -121,6 +123,8 @@ class FitResult:
             "params": self.classifier_params(),
             "initial": initial,
             "seed": self.seed,
+            "decision_threshold": self.detector.threshold,
+            "threshold_curve": self.threshold_curve,
             "validation": {"window": _window_figures(self.window), "stream": self.stream()},
             "test": self.test_figures(),
             "threshold_baseline": self.threshold_baseline(),
@@ -201,6 +205,14 @@ def evaluate_model(
         refractory=settings.refractory,
         arming_s=settings.arming_s,
     )
+    replay_args = {"mode": settings.replay, "tolerance": settings.label_tolerance,
+                   "arming": detector.arming}
+    curve = threshold_curve(detector, data.validation.recordings, label,
+                            max_delay=settings.max_delay, refractory=settings.refractory,
+                            **replay_args)
+    if settings.max_false_alarms_per_hour is not None:
+        detector.threshold = choose_threshold(curve, settings.max_false_alarms_per_hour)[
+            "threshold"]
     window = window_metrics(
         validation_windows.y,
         detector.score_windows(validation_windows.X),
@@ -208,8 +220,6 @@ def evaluate_model(
         cost_fn=settings.cost_fn,
         threshold=detector.threshold,
     )
-    replay_args = {"mode": settings.replay, "tolerance": settings.label_tolerance,
-                   "arming": detector.arming}
     replay = stream_replay(
         detector,
         data.validation.recordings,
@@ -251,6 +261,7 @@ def evaluate_model(
         baseline=baseline,
         baseline_replay=baseline_replay,
         test=test,
+        threshold_curve=curve,
     )
 
 

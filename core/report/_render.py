@@ -10,8 +10,9 @@ from ..evaluation import ThresholdBaseline, horizon_samples
 from ..plots import aligned_figure
 from ..recordings import Dataset, Recording, RecordingError
 from ..runtime import Detector, arming_samples
-from ._common import kind_name, stage, stage_rows
+from ._common import as_float, kind_name, stage, stage_rows
 from ._html import details, document, esc, figure, fmt, key_values, paragraph, section
+from ._operating_point import threshold_curve_figure
 from ._replay import ReplayFacts, ReplayRules, replay_figure
 from ._search_figures import channels_figure, rnn_figure, windows_figure
 from ._svm_figures import best_configurations, svm_config_key, svm_figure
@@ -64,6 +65,7 @@ def render_report(
 
     add("summary", "Selected detector", [_summary(selected, dataset, result.get("model"))])
     add("split", "Validation and test", [_split(result.get("split"))])
+    add("operating-point", "Operating point", [_operating_point(selected, spec)])
     add("warnings", "Warnings", [_warnings(result.get("warnings"))])
     add("job", "Job specification", [spec_tables(spec), _timings(result.get("timings"))])
     add("recordings", "Training recordings (S Figs. 2 and 5)",
@@ -156,6 +158,24 @@ def _summary(selected: Mapping[str, Any] | None, dataset: Dataset, model: Any) -
     if isinstance(npre, int) and isinstance(npost, int):
         window_ms = (npre + 1 + npost) * 1000.0 / dataset.sample_rate_hz
     return selected_tables(selected, window_ms, model if isinstance(model, Mapping) else None)
+
+
+def _operating_point(selected: Mapping[str, Any] | None,
+                     spec: Mapping[str, Any]) -> str | None:
+    """The validation threshold curve with the shipped threshold marked (SPEC §3)."""
+    curve = (selected or {}).get("threshold_curve")
+    if not isinstance(curve, Sequence) or not curve:
+        return None
+    chosen = as_float((selected or {}).get("decision_threshold"))
+    fig = threshold_curve_figure([p for p in curve if isinstance(p, Mapping)], chosen)
+    if fig is None:
+        return None
+    budget = _setting(spec, "max_false_alarms_per_hour")
+    how = (f"the threshold meeting the budget of {fmt(budget)} false alarms per hour with the "
+           f"most hits, then the least delay" if budget is not None
+           else "the configured decision threshold")
+    return figure(fig, f"Hits, false alarms per hour and median delay of the validation "
+                       f"replay at each threshold; dashed: the shipped threshold ({how}).")
 
 
 def _timings(timings: Any) -> str | None:

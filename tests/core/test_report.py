@@ -342,3 +342,20 @@ def test_a_result_without_best_flags_is_reduced_as_the_search_would(fitted):
     assert len(_table(page, "S Table II:")) == len(INITIALS) * 2
     assert not any(h.startswith("Window sizes") for h in page.h2)
     assert any(h.startswith("Initial training") for h in page.h2)
+
+
+def test_the_report_plots_the_threshold_curve_with_the_chosen_point(fitted):
+    dataset, fit = fitted
+    selected = fit.selected("ls")
+    assert len(selected["threshold_curve"]) >= 2
+    result = staged_result(selected)
+    result["spec"]["settings"] = {**result["spec"]["settings"], "max_false_alarms_per_hour": 2.0}
+    page_html = render_report(result, dataset=dataset, train_names=fit.train_names,
+                              label="snap")
+    _assert_self_contained(page_html)
+    page = _parse(page_html)
+    assert "Operating point" in page.h2
+    assert "budget of 2 false alarms per hour" in page_html
+    without = render_report(staged_result(selected | {"threshold_curve": None}),
+                            dataset=dataset, train_names=fit.train_names, label="snap")
+    assert "Operating point" not in _parse(without).h2
