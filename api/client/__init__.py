@@ -296,6 +296,17 @@ class Client:
         return AliasOut.model_validate(self._json("PUT", f"/v1/models/{name}/aliases/{alias}",
                                                   json={"version": version}))
 
+    def rethreshold(self, name: str, version: int | str, *, threshold: float | None = None,
+                    max_false_alarms_per_hour: float | None = None) -> VersionOut:
+        """``POST …/versions/{version}/threshold``: a new version at ``threshold``, or at the
+        validation curve's point meeting ``max_false_alarms_per_hour`` (give exactly one)."""
+        body = {k: v for k, v in (("threshold", threshold),
+                                  ("max_false_alarms_per_hour", max_false_alarms_per_hour))
+                if v is not None}
+        return VersionOut.model_validate(self._json(
+            "POST", f"/v1/models/{name}/versions/{version}/threshold", json=body,
+            expect=(201,)))
+
     def delete_alias(self, name: str, alias: str) -> None:
         self.http.request("DELETE", f"/v1/models/{name}/aliases/{alias}", expect=(204,))
 

@@ -335,8 +335,9 @@ class ModelVersion(Base):
     workspace_id: Mapped[str] = mapped_column(
         String(36), ForeignKey("workspaces.id", ondelete="CASCADE"))
     version: Mapped[int] = mapped_column(Integer)
+    # not unique: a re-thresholded version (SPEC §5 …/threshold) shares its parent's job
     job_id: Mapped[str] = mapped_column(String(36), ForeignKey("jobs.id", ondelete="RESTRICT"),
-                                        unique=True)
+                                        index=True)
     dataset_id: Mapped[str] = mapped_column(String(36))
     kind: Mapped[str] = mapped_column(String(32))
     selected: Mapped[dict[str, Any]] = mapped_column()

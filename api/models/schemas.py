@@ -67,3 +67,14 @@ class DetectOut(BaseModel):
     missed: list[int] | None = None
     stream: dict[str, Any] | None
     threshold_baseline: dict[str, Any] | None
+
+
+class ThresholdSet(BaseModel):
+    """A new operating point for a version: a ``threshold``, or a false-alarm budget that
+    picks the threshold on the version's validation threshold curve. Exactly one."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={
+        "examples": [{"threshold": 0.25}, {"max_false_alarms_per_hour": 2.0}]})
+
+    threshold: float | None = Field(default=None, ge=-1e12, le=1e12)
+    max_false_alarms_per_hour: float | None = Field(default=None, ge=0, le=1e12)

@@ -50,7 +50,7 @@ def test_the_models_define_the_expected_tables():
 def test_upgrade_head_on_an_empty_database_matches_the_models(database_url):
     assert migrate.current(database_url) is None
     migrate.upgrade(database_url)
-    assert migrate.current(database_url) == migrate.head() == "0007"
+    assert migrate.current(database_url) == migrate.head() == "0008"
     assert tables(database_url) == TABLES | {"alembic_version"}
     assert differences(database_url) == []
     migrate.upgrade(database_url)  # idempotent
