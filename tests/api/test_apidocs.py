@@ -239,3 +239,15 @@ def test_swagger_try_it_out_authorizes_and_uploads(service_dir, tmp_path):
     listed = httpx.get(f"{url}/v1/datasets/{dataset['id']}/recordings",
                        headers={"Authorization": f"Bearer {key}"}).json()
     assert [(r["group"], r["events"][0]["index"]) for r in listed] == [("part01", 120)]
+
+
+def test_the_threshold_route_is_documented(document):
+    op = document["paths"]["/v1/models/{name}/versions/{version}/threshold"]["post"]
+    body = op["requestBody"]["content"]["application/json"]["schema"]
+    assert body == {"$ref": "#/components/schemas/ThresholdSet"}
+    assert set(document["components"]["schemas"]["ThresholdSet"]["properties"]) == {
+        "threshold", "max_false_alarms_per_hour"}
+    assert op["responses"]["201"]["content"]["application/json"]["schema"] == {
+        "$ref": "#/components/schemas/VersionOut"}
+    assert {"404", "409", "422"} <= set(op["responses"])
+    assert "parent_version" in op["description"]

@@ -109,3 +109,18 @@ def test_a_budget_through_the_client_and_what_is_refused(budgeted):
     assert other.status_code == 404
     with pytest.raises(ApiError):
         api.rethreshold("snap", 99, threshold=0.0)
+
+
+@pytest.mark.parametrize("budget", [-1.0, "2", True])
+def test_a_job_with_a_bad_budget_is_refused_naming_the_field(budgeted, budget):
+    client, a, _, result, _ = budgeted
+    jobs = len(client.get("/v1/jobs", headers=a).json())
+    refused = submit(client, a, result["spec"].get("dataset_id") or _dataset_of(client, a),
+                     settings={"max_false_alarms_per_hour": budget})
+    assert refused.status_code == 422, refused.text
+    assert "max_false_alarms_per_hour" in refused.text
+    assert len(client.get("/v1/jobs", headers=a).json()) == jobs
+
+
+def _dataset_of(client, auth) -> str:
+    return client.get("/v1/datasets", headers=auth).json()[0]["id"]
