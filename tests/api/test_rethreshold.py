@@ -124,3 +124,21 @@ def test_a_job_with_a_bad_budget_is_refused_naming_the_field(budgeted, budget):
 
 def _dataset_of(client, auth) -> str:
     return client.get("/v1/datasets", headers=auth).json()[0]["id"]
+
+
+def test_the_web_jobs_form_passes_the_budget_through(budgeted):
+    """Runs last: it signs the shared client in."""
+    from tests.api.test_web import signed_in
+
+    client, a, _, _, _ = budgeted
+    token = signed_in(client, a)
+    dataset = _dataset_of(client, a)
+    form = {"dataset_id": dataset, "event": "snap", "profile": "quick", "procedure": "staged",
+            "max_false_alarms_per_hour": "0.5", "csrf_token": token}
+    made = client.post("/jobs", data=form, follow_redirects=False)
+    assert made.status_code == 303, made.text
+    newest = client.get("/v1/jobs", headers=a).json()
+    budgets = [j["spec"]["settings"]["max_false_alarms_per_hour"] for j in newest]
+    assert 0.5 in budgets
+    refused = client.post("/jobs", data={**form, "max_false_alarms_per_hour": "-1"})
+    assert refused.status_code == 422 and "max_false_alarms_per_hour" in refused.text
