@@ -3,7 +3,8 @@
 The curve replays the detector (:func:`~core.evaluation.stream_replay`, the runtime's
 trigger) on the validation recordings at candidate thresholds: just below each distinct
 local maximum of the score (the thresholds where a detection appears or vanishes), plus
-the configured threshold, at most :data:`MAX_POINTS` of them. Each point carries hits,
+the configured threshold, at most :data:`MAX_POINTS` of them (the maxima around events
+first, then the highest of the background's). Each point carries hits,
 misses, false alarms, false alarms per hour of replayed signal and the median delay.
 """
 
@@ -21,22 +22,52 @@ MAX_POINTS = 200
 
 
 def candidate_thresholds(scans: Sequence[np.ndarray], include: float,
-                         max_points: int = MAX_POINTS) -> list[float]:
+                         max_points: int = MAX_POINTS,
+                         event_peaks: Sequence[float] = ()) -> list[float]:
     """Sorted thresholds: just below each distinct local maximum of the scores, ``include``.
 
     A detection fires when the score exceeds the threshold, so the largest float below a
     peak is the highest threshold at which that peak still fires; the highest peak itself
-    is a candidate too (nothing fires). When there are more than ``max_points`` peaks,
-    evenly spaced ones (by rank) are kept, the highest always.
+    is a candidate too (nothing fires). Past ``max_points``, the ``event_peaks`` (the
+    highest score within each event's hit interval: where hits change) are kept first,
+    then the highest other peaks (where the last false alarms go), then evenly spaced
+    ones (by rank) of the rest.
     """
     peaks = [_local_maxima(s) for s in scans]
     values = np.unique(np.concatenate(peaks)) if peaks else np.empty(0)
-    below = np.nextafter(values, -np.inf)
-    if below.size > max_points - 2:
-        keep = np.linspace(0, below.size - 1, max(max_points - 2, 1)).round().astype(int)
-        below = below[np.unique(keep)]
+    room = max(max_points - 2, 1)
+    events = _spread(np.unique(np.asarray(event_peaks, dtype=np.float64)), room)
+    others = np.setdiff1d(values, events)
+    room -= events.size
+    highest = others[others.size - room // 2:] if room // 2 else others[:0]
+    rest = _spread(others[: others.size - highest.size], room - highest.size)
+    kept = np.concatenate([events, highest, rest])
+    below = np.nextafter(kept, -np.inf)
     top = {float(values[-1])} if values.size else set()
     return sorted({float(t) for t in below} | top | {float(include)})
+
+
+def _spread(values: np.ndarray, count: int) -> np.ndarray:
+    """At most ``count`` of the sorted ``values``, evenly spaced by rank, the ends kept."""
+    if values.size <= count:
+        return values
+    if count <= 0:
+        return values[:0]
+    return values[np.unique(np.linspace(0, values.size - 1, count).round().astype(int))]
+
+
+def event_maxima(scores: np.ndarray, events: np.ndarray, *, npost: int, tolerance: int,
+                 max_delay: int) -> list[float]:
+    """The highest score among the samples that would hit each event (anchor = sample −
+    npost within [e − tolerance, e + tolerance + max_delay]), for the events scored."""
+    s = np.nan_to_num(np.asarray(scores, dtype=np.float64), nan=-np.inf)
+    out = []
+    for e in np.asarray(events, dtype=np.int64):
+        lo, hi = max(int(e) - tolerance + npost, 0), min(int(e) + tolerance + max_delay + npost,
+                                                         s.size - 1)
+        if lo <= hi and np.isfinite(best := s[lo:hi + 1].max()):
+            out.append(float(best))
+    return out
 
 
 def _local_maxima(scores: np.ndarray) -> np.ndarray:
@@ -62,9 +93,12 @@ def threshold_curve(
     """Per candidate threshold (ascending): hits, misses, false alarms (and per hour of the
     recordings' signal) and median delay (ms) of the stream replay on ``recordings``."""
     scans = [detector.scan(r.data) for r in recordings]
+    event_peaks = [m for r, scores in zip(recordings, scans, strict=True)
+                   for m in event_maxima(scores, r.event_indices(label), npost=detector.npost,
+                                         tolerance=tolerance, max_delay=max_delay)]
     hours = sum(len(r.data) for r in recordings) / detector.sample_rate_hz / 3600.0
     curve = []
-    for threshold in candidate_thresholds(scans, detector.threshold, max_points):
+    for threshold in candidate_thresholds(scans, detector.threshold, max_points, event_peaks):
         outcomes = stream_replay(detector, recordings, label, mode=mode, tolerance=tolerance,
                                  max_delay=max_delay, refractory=refractory, arming=arming,
                                  threshold=threshold, scans=scans)

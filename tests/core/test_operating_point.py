@@ -100,3 +100,17 @@ def test_the_budget_is_range_checked(bad):
     with pytest.raises(ValueError, match="max_false_alarms_per_hour"):
         Settings(max_false_alarms_per_hour=bad)
     assert Settings().max_false_alarms_per_hour is None
+
+
+def test_past_the_cap_the_event_peaks_and_the_highest_others_are_kept():
+    rng = np.random.default_rng(0)
+    noise = rng.normal(0.0, 1.0, 4000)
+    thresholds = candidate_thresholds([noise], include=0.0, max_points=40,
+                                      event_peaks=[0.123, 0.456])
+    assert len(thresholds) <= 41
+    for peak in (0.123, 0.456):
+        assert np.nextafter(peak, -np.inf) in thresholds
+    peaks = np.sort(noise[1:-1][(noise[1:-1] >= noise[:-2]) & (noise[1:-1] > noise[2:])])
+    assert thresholds[-1] == peaks[-1]
+    for high in peaks[-10:-1]:
+        assert np.nextafter(high, -np.inf) in thresholds
