@@ -56,6 +56,7 @@ def create_app(settings: ServiceSettings | None = None, job_events=None,
     ``queue_length`` for ``/metrics`` in the distributed mode (the app itself never
     imports the workers)."""
     from api.datasets.router import router as datasets
+    from api.jobs.rethreshold import router as rethreshold
     from api.jobs.router import router as jobs
     from api.keys_router import router as keys
     from api.models.router import router as models
@@ -127,6 +128,7 @@ def create_app(settings: ServiceSettings | None = None, job_events=None,
     app.include_router(datasets)
     app.include_router(jobs)
     app.include_router(models)
+    app.include_router(rethreshold)
     app.include_router(webhooks)
     app.include_router(keys)
     openapi.install(app)

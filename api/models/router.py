@@ -13,16 +13,7 @@ from api.datasets.router import PROBLEM, uploaded_form
 from api.openapi import binary, multipart_body
 
 from . import repository, service
-from .schemas import (
-    ALIAS,
-    MODEL_NAME,
-    AliasOut,
-    AliasSet,
-    DetectOut,
-    ModelOut,
-    ThresholdSet,
-    VersionOut,
-)
+from .schemas import ALIAS, MODEL_NAME, AliasOut, AliasSet, DetectOut, ModelOut, VersionOut
 
 router = APIRouter(prefix="/v1", tags=["models"])
 ERRORS = {400: PROBLEM, 401: PROBLEM, 404: PROBLEM, 413: PROBLEM, 422: PROBLEM}
@@ -111,17 +102,3 @@ async def detect(name: ModelName, version: str, request: Request, ws: deps.Curre
     async with uploaded_form(request, db, store) as form:
         return await run_in_threadpool(service.detect, store, model, row, form.files["file"],
                                        form.fields)
-
-
-@router.post("/models/{name}/versions/{version}/threshold", response_model=VersionOut,
-             status_code=201, responses={**ERRORS, 409: PROBLEM})
-def rethreshold(name: ModelName, version: str, body: ThresholdSet, ws: deps.CurrentWorkspace,
-                db: deps.DbSession, store: deps.Store):
-    """A new version with the same parameters at another threshold: ``threshold``, or the
-    point of the version's validation threshold curve meeting ``max_false_alarms_per_hour``
-    (most hits, then least median delay). It is re-evaluated on the job's validation and
-    test groups from the job's stored prepared data (so it works after the dataset was
-    deleted; 409 if that data is gone); ``selected.parent_version`` and the bundle
-    manifest's ``parent_version`` name the version it came from."""
-    model = repository.model(db, ws.id, name)
-    return service.rethreshold(db, store, model, repository.version(db, model, version), body)

@@ -3,7 +3,6 @@ never commit: the request does."""
 
 from __future__ import annotations
 
-import io
 from pathlib import PurePosixPath
 
 import numpy as np
@@ -20,7 +19,7 @@ from core.detection import detect_recording
 from core.recordings import RecordingError, load_recording
 
 from . import repository
-from .schemas import AliasOut, DetectOut, ModelOut, ThresholdSet, VersionOut
+from .schemas import AliasOut, DetectOut, ModelOut, VersionOut
 
 
 def model_views(session: Session, models: list[Model]) -> list[ModelOut]:
@@ -129,55 +128,3 @@ def delete_alias(session: Session, model: Model, alias: str) -> None:
         raise NotFound(f"model {model.name!r} has no alias {alias!r}")
     session.delete(row)
     session.flush()
-
-
-def rethreshold(session: Session, store: ArtifactStore, model: Model, row: ModelVersion,
-                body: ThresholdSet) -> VersionOut:
-    """Version N+1 of ``model``: ``row``'s parameters at a new threshold, re-evaluated on
-    its job's validation and test groups (the job's stored prepared data: the recordings
-    as the job saw them, so deleting the dataset afterwards does not matter; 409 when the
-    prepared data is gone). Its manifest and ``selected`` name the ``parent_version``."""
-    from api.db import Job
-    from api.jobs.prepared import load_prepared
-    from api.models.registry import locked_model
-    from core.bundle import read_test_vectors, write_bundle
-    from core.rethreshold import new_threshold, reevaluate, rethresholded
-
-    if (body.threshold is None) == (body.max_false_alarms_per_hour is None):
-        raise Unprocessable("give exactly one of threshold and max_false_alarms_per_hour",
-                            field="threshold")
-    try:
-        threshold = new_threshold(row.selected, threshold=body.threshold,
-                                  max_false_alarms_per_hour=body.max_false_alarms_per_hour)
-    except ValueError as exc:
-        raise Unprocessable(str(exc), field="max_false_alarms_per_hour") from None
-    job = session.get(Job, row.job_id)
-    try:
-        if job is None:
-            raise FileNotFoundError(row.job_id)
-        data = load_prepared(store, job.prepared_sha256)
-    except FileNotFoundError:
-        raise Conflict("the job's prepared data is gone: this version cannot be "
-                       "re-evaluated; train a new job instead") from None
-    parent, manifest = load_version(store, row)
-    detector = rethresholded(parent, threshold)
-    figures = reevaluate(detector, data)
-    with store.open(row.bundle_sha256) as handle:
-        windows = read_test_vectors(handle.read())["windows"]
-    locked = locked_model(session, model.workspace_id, model.name)
-    locked.latest_version += 1
-    number, created = locked.latest_version, utcnow()
-    selected = {**row.selected, **figures, "decision_threshold": threshold,
-                "parent_version": row.version}
-    manifest = {**manifest, **figures, "parent_version": row.version,
-                "model": {"name": model.name, "version": number},
-                "created_at": created.strftime("%Y-%m-%dT%H:%M:%SZ")}
-    bundle = write_bundle(detector, io.BytesIO(), manifest=manifest, test_windows=windows)
-    blob = store.put_bytes(bundle)
-    new = ModelVersion(model_id=model.id, workspace_id=model.workspace_id, version=number,
-                       job_id=row.job_id, dataset_id=row.dataset_id, kind=row.kind,
-                       selected=selected, lineage={**row.lineage, "parent_version": row.version},
-                       bundle_sha256=blob.sha256, bundle_bytes=len(bundle), created_at=created)
-    session.add(new)
-    session.flush()
-    return version_views(session, model, [new])[0]
