@@ -94,7 +94,8 @@ def _seeds(spec: JobSpec, task: dict) -> list[int]:
 
 def _fits(spec: JobSpec, data: PreparedData, task: dict):
     """One RNN per seed of the job (K trains once; seeds make F1 = 1 a firmer criterion),
-    each with its validation counts. Seeds derive from the job seed and the task."""
+    each with its validation counts at the job's ``decision_threshold`` (the threshold the
+    shipped detector fires at). Seeds derive from the job seed and the task."""
     settings, channels = data.settings, _all_channels(data)
     train = sampled_windows(data.prepared("train"), channels, task["npre"], task["npost"],
                             task["ratio"], settings.label_tolerance)
@@ -103,7 +104,8 @@ def _fits(spec: JobSpec, data: PreparedData, task: dict):
     for seed in _seeds(spec, task):
         model = ElmanRNN(n_channels=len(channels), cost_fp=settings.cost_fp,
                          cost_fn=settings.cost_fn, random_state=seed).fit(train.X, train.y)
-        yield model, train, count_errors(validation.y, model.decision_function(validation.X))
+        yield model, train, count_errors(validation.y, model.decision_function(validation.X),
+                                         settings.decision_threshold)
 
 
 def _metrics(tp: int, fp: int, fn: int, tn: int, settings) -> dict[str, Any]:

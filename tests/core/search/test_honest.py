@@ -203,3 +203,20 @@ def test_the_report_shows_validation_beside_test_the_split_and_the_warnings(stag
     for group in result["split"]["test"]:
         assert group in page
     assert "3 of 12 events &lt;near&gt; the edge" in page  # escaped
+
+
+def test_the_rnn_counts_its_windows_at_the_jobs_decision_threshold(tiny_snap):
+    """A threshold above every score predicts no window positive: no true and no false
+    positive in the unit's counts (the RNN once counted at 0 whatever the job said)."""
+    from core.search.rnn import run_rnn_unit
+
+    task = {"kind": "rnn", "npre": 2, "npost": 2, "ratio": 5}
+    rows = {}
+    for threshold in (0.0, 1e9):
+        spec = JobSpec.create("snap", procedure="rnn", profile="quick",
+                              settings={"seeds": 1, "decision_threshold": threshold})
+        data = PreparedData.build(tiny_snap, "snap", spec.settings, spec.seed)
+        rows[threshold] = run_rnn_unit(spec, data, task)
+    assert rows[1e9]["tp"] == 0 and rows[1e9]["fp"] == 0
+    assert rows[1e9]["fn"] == rows[0.0]["tp"] + rows[0.0]["fn"]
+    assert rows[0.0]["tp"] + rows[0.0]["fp"] > 0
