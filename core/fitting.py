@@ -188,8 +188,13 @@ def evaluate_model(
     model: BaseEstimator,
     trace: MiningTrace,
     validation_windows: WindowSet,
+    test_windows: WindowSet | None = None,
 ) -> FitResult:
-    """Wrap a trained model in the runtime detector and evaluate it (SPEC §3)."""
+    """Wrap a trained model in the runtime detector and evaluate it (SPEC §3).
+
+    The window metrics are taken on ``validation_windows`` and on ``test_windows`` (default:
+    every window of the test recordings); the RNN passes the windows its procedure scores
+    (K II-B: those before each event), so that its figures measure what it was trained for."""
     settings, label = data.settings, data.label
     detector = Detector(
         kind=model.kind,
@@ -246,7 +251,8 @@ def evaluate_model(
         if baseline is not None
         else []
     )
-    test = evaluate_part(data, detector, "test", config) if data.test is not None else None
+    test = (evaluate_part(data, detector, "test", config, windows=test_windows)
+            if data.test is not None else None)
     return FitResult(
         config=config,
         settings=settings,
@@ -266,15 +272,19 @@ def evaluate_model(
 
 
 def evaluate_part(data: PreparedData, detector: Detector, part: str,
-                  config: DetectorConfig) -> PartEvaluation:
-    """Window metrics and stream replay of ``detector`` on one part's recordings."""
+                  config: DetectorConfig, *, windows: WindowSet | None = None
+                  ) -> PartEvaluation:
+    """Window metrics (on ``windows``, default every window of the part) and stream replay
+    of ``detector`` on one part's recordings, with the trigger the validation replay uses."""
     settings = data.settings
-    windows = data.window_set(part, config.channel_indices(data.channels), config.npre,
-                              config.npost)
+    if windows is None:
+        windows = data.window_set(part, config.channel_indices(data.channels), config.npre,
+                                  config.npost)
     window = window_metrics(windows.y, detector.score_windows(windows.X),
                             cost_fp=settings.cost_fp, cost_fn=settings.cost_fn,
                             threshold=detector.threshold)
     replay = stream_replay(detector, data.part(part), data.label,
                            mode=settings.replay, tolerance=settings.label_tolerance,
-                           max_delay=settings.max_delay, refractory=settings.refractory)
+                           max_delay=settings.max_delay, refractory=settings.refractory,
+                           arming=detector.arming)
     return PartEvaluation(window, replay)

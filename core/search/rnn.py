@@ -176,9 +176,14 @@ def run_rnn_final(spec: JobSpec, data: PreparedData, task: dict) -> dict[str, An
     index = median_seed([row["cost"] for row in rows])
     model, train, _ = fits[index]
     config = DetectorConfig("rnn", data.channels, task["npre"], task["npost"])
-    _, validation_windows = data.windows(_all_channels(data), task["npre"], task["npost"])
+
+    def scored(part: str) -> WindowSet:  # the windows run_rnn_unit scores: before each event
+        return sampled_windows(data.prepared(part), _all_channels(data), task["npre"],
+                               task["npost"], None, data.settings.label_tolerance)
+
     result = evaluate_model(data, config, model, MiningTrace(1, train.n_windows),
-                            validation_windows)
+                            scored("validation"),
+                            scored("test") if data.test is not None else None)
     result.seed = _seeds(spec, task)[index]
     k_row = {**rows[index], "effective_ratio": effective_ratio(train), "seed_index": index,
              "seed_costs": [r["cost"] for r in rows]}

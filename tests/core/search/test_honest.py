@@ -111,6 +111,11 @@ def test_the_rnn_ships_its_median_seed_and_reports_the_ratio_the_data_gave(tiny_
     index = sorted(range(3), key=lambda k: (costs[k], k))[1]
     assert final["seed_index"] == index and final["cost"] == costs[index]
     assert result["selected"]["seed"] is not None
+    # the shipped RNN's window figures are over the windows its procedure scores (those
+    # before each event, K II-B), so they are the chosen seed's row, not a different count
+    window = result["selected"]["validation"]["window"]
+    assert (window["fp"], window["fn"], window["cost"]) == (final["fp"], final["fn"],
+                                                            final["cost"])
     grow = next(t for t in result["stages"] if t["name"] == "rnn_grow")["rows"]
     lower = next(t for t in result["stages"] if t["name"] == "rnn_lower")["rows"]
     assert all(r["effective_ratio"] < 400 for r in grow + lower)
