@@ -51,5 +51,16 @@ class UserError(Exception):
     """A problem with the user's input, reported in one line without a traceback."""
 
 
+def open_bundle(path):
+    """``(detector, manifest)`` of the bundle at ``path``, or a :class:`UserError` naming it
+    (``transient detect`` and ``transient evaluate``)."""
+    from core.bundle import BundleError, read_bundle
+
+    try:
+        return read_bundle(path)
+    except (OSError, BundleError) as exc:
+        raise UserError(f"{path}: {exc}") from None
+
+
 if __name__ == "__main__":
     raise SystemExit(main())

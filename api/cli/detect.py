@@ -40,16 +40,12 @@ def listed_events(path: Path) -> list[dict]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.bundle import BundleError, read_bundle
     from core.detection import detect_recording
     from core.recordings import RecordingError, load_recording
 
-    from . import UserError
+    from . import UserError, open_bundle
 
-    try:
-        detector, manifest = read_bundle(args.bundle)
-    except (OSError, BundleError) as exc:
-        raise UserError(f"{args.bundle}: {exc}") from None
+    detector, manifest = open_bundle(args.bundle)
     try:
         events = json.loads(args.events) if args.events else listed_events(args.recording)
         recording = load_recording(args.recording, file=args.recording.name, group="detect",

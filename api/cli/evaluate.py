@@ -28,16 +28,12 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.bundle import BundleError, read_bundle
     from core.detection import evaluate_bundle, select_groups
     from core.recordings import RecordingError, load_folder
 
-    from . import UserError
+    from . import UserError, open_bundle
 
-    try:
-        detector, manifest = read_bundle(args.bundle)
-    except (OSError, BundleError) as exc:
-        raise UserError(f"{args.bundle}: {exc}") from None
+    detector, manifest = open_bundle(args.bundle)
     try:
         recordings = select_groups(load_folder(args.directory).recordings, args.group)
         result = evaluate_bundle(detector, manifest, recordings)
